@@ -1,0 +1,1 @@
+"""The bus gateway (DroneCAN / MAVLink host of the controller FMU). Not built yet."""

@@ -1,0 +1,1 @@
+"""The HIL bench on virtual CAN. Not built yet."""
