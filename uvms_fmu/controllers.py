@@ -197,6 +197,7 @@ class Controller:
         J = J_k(meas.eta, self.m)  # raises StateError at pitch +-90 deg
         xidot = J @ zeta
         task = self.model.task(xi, xidot)
+        self.last_task = task
         if not self.started:
             self._first(task, xidot)
         e, edot = tracking_error(ref, xi, xidot)

@@ -17,6 +17,11 @@ from .errors import StateError
 PITCH_LIMIT = math.radians(89.0)
 
 
+def cross(a, b) -> np.ndarray:
+    """a x b for 3-vectors (numpy.cross is ~20x slower on small vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """S(v) with S(v) w = v x w."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

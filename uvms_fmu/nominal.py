@@ -98,12 +98,32 @@ class NominalModel:
         J = J_k(eta, m)
         J_inv = J_k_inv(eta, m)
         zeta = J_inv @ xidot
-        bt = self.body_terms(eta, q, zeta[0:6], zeta[6:])
+        M_b, h_b, G_b = self.body_sum(eta, q, zeta[0:6], zeta[6:])
         Jd = J_k_dot(eta, zeta, m)
         JiT = J_inv.T
-        M = JiT @ bt.M_b @ J_inv
-        f = JiT @ (bt.Cz + bt.Dz + bt.G_b + bt.F_b - bt.M_b @ (J_inv @ (Jd @ zeta)))
-        return TaskModel(0.5 * (M + M.T), f, J, J_inv, JiT @ bt.G_b)
+        M = JiT @ M_b @ J_inv
+        f = JiT @ (h_b - M_b @ (J_inv @ (Jd @ zeta)))
+        return TaskModel(0.5 * (M + M.T), f, J, J_inv, JiT @ G_b)
+
+    def body_sum(self, eta, q, nu, qd):
+        """(M_b, C_b zeta + D_b zeta + G_b + F_b, G_b) with two RNEA passes instead of four.
+
+        The sum telescopes: Cz + F_b = whole-chain rigid-body bias + nu x* (M_A nu), so it equals
+        `body_terms` summed (tests/test_nominal.py checks that).
+        """
+        ch, m, env = self.chain, self.m, self.params.env
+        tf = joint_transforms(ch, q)
+        M_rb = crba(ch, q, tf)
+        M_b = np.zeros((self.n, self.n))
+        M_b[0:6, 0:6] = M_rb[0:6, 0:6] + self.M_A
+        M_b[6:, 6:] = M_rb[6:, 6:] + np.diag(ch.armature)
+        zero6, zerom = np.zeros(6), np.zeros(m)
+        w = hydrostatic_wrenches(ch, rot_rpy(eta[3:6]), body_poses(ch, q, tf), env.g, env.rho)
+        G_b = rnea(ch, q, zero6, zerom, zero6, zerom, w, tf)
+        h = rnea(ch, q, nu, qd, zero6, zerom, None, tf) + G_b
+        h[0:6] += cross_force(nu, self.M_A @ nu) + (self.D_l + self.D_q * np.abs(nu)) * nu
+        h[6:] += ch.friction * qd
+        return M_b, h, G_b
 
 
 def lumped_disturbance(task: TaskModel, xiddot: np.ndarray, tau: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import thrusters as thr
-from .kinematics import J_k, rot_rpy
+from .kinematics import J_k, cross, rot_rpy
 from .preset import UVMSParams
 from .rigidbody import (Chain, body_poses, build_chain, crba, end_effector_pose,
                         hydrostatic_wrenches, joint_transforms, rnea, velocities)
@@ -84,10 +84,10 @@ class PlantModel:
             length = float(np.linalg.norm(seg))
             u = seg / length
             R_nbody = R_nb @ poses[b][0]
-            v_point = vs[b][:3] + np.cross(vs[b][3:], mid) - R_nbody.T @ v_c_ned
+            v_point = vs[b][:3] + cross(vs[b][3:], mid) - R_nbody.T @ v_c_ned
             v_perp = v_point - (v_point @ u) * u
             F = -0.5 * rho * L.drag_cd * L.diameter * length * np.linalg.norm(v_perp) * v_perp
-            out.append(np.concatenate((F, np.cross(mid, F))))
+            out.append(np.concatenate((F, cross(mid, F))))
         return out
 
     def bias(self, eta, q, nu, qd, v_c_ned, nudot_c=None) -> np.ndarray:
@@ -110,11 +110,11 @@ class PlantModel:
         nu_r = nu - nu_c
         if sw.added_mass:
             a = self.M_A @ nu_r
-            h[0:6] += np.concatenate((np.cross(nu_r[3:], a[:3]),
-                                      np.cross(nu_r[3:], a[3:]) + np.cross(nu_r[:3], a[:3])))
+            h[0:6] += np.concatenate((cross(nu_r[3:], a[:3]),
+                                      cross(nu_r[3:], a[3:]) + cross(nu_r[:3], a[:3])))
             if nudot_c is None:
                 # current constant in NED: d/dt (R^T v_c) = -omega x (R^T v_c)
-                nudot_c = np.concatenate((-np.cross(nu[3:], nu_c[:3]), np.zeros(3)))
+                nudot_c = np.concatenate((-cross(nu[3:], nu_c[:3]), np.zeros(3)))
             h[0:6] -= self.M_A @ nudot_c
         if sw.damping:
             h[0:6] += (self.D_l + self.D_q * np.abs(nu_r)) * nu_r

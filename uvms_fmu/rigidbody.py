@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import rot_axis, rot_rpy, skew
+from .kinematics import cross, rot_axis, rot_rpy, skew
 from .preset import Body, UVMSParams
 
 
@@ -45,12 +45,12 @@ def plucker(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def cross_motion(v: np.ndarray, m: np.ndarray) -> np.ndarray:
     """v x m for motion vectors."""
-    return np.concatenate((np.cross(v[3:], m[:3]) + np.cross(v[:3], m[3:]), np.cross(v[3:], m[3:])))
+    return np.concatenate((cross(v[3:], m[:3]) + cross(v[:3], m[3:]), cross(v[3:], m[3:])))
 
 
 def cross_force(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     """v x* f for force vectors (wrenches [force; torque])."""
-    return np.concatenate((np.cross(v[3:], f[:3]), np.cross(v[3:], f[3:]) + np.cross(v[:3], f[:3])))
+    return np.concatenate((cross(v[3:], f[:3]), cross(v[3:], f[3:]) + cross(v[:3], f[:3])))
 
 
 @dataclass(frozen=True)
@@ -147,7 +147,7 @@ def arm_jacobian(chain: Chain, q: np.ndarray, poses=None) -> np.ndarray:
     J = np.zeros((3, chain.m))
     for i in range(chain.m):
         R, p = poses[i + 1]
-        J[:, i] = np.cross(R @ chain.axis[i], p_ee - p)
+        J[:, i] = cross(R @ chain.axis[i], p_ee - p)
     return J
 
 
@@ -157,7 +157,7 @@ def velocities(chain: Chain, tf, nu: np.ndarray, qd: np.ndarray) -> list[np.ndar
     for i, (R, p) in enumerate(tf):
         vp = vs[-1]
         w = R.T @ vp[3:]
-        lin = R.T @ (vp[:3] - np.cross(p, vp[3:]))
+        lin = R.T @ (vp[:3] - cross(p, vp[3:]))
         vs.append(np.concatenate((lin, w + chain.axis[i] * qd[i])))
     return vs
 
@@ -167,18 +167,24 @@ def rnea(chain: Chain, q, nu, qd, a0, qdd, f_ext=None, tf=None) -> np.ndarray:
 
     a0 is nudot (the body-frame time derivative of nu, as in Fossen and Pinocchio's free flyer).
     f_ext: optional per-body external wrenches (body frame, at its origin), which are subtracted.
-    Rigid-body inertia only (no added mass, no armature).
+    Rigid-body inertia only (no added mass, no armature). The motion transform child <- parent
+    (see `plucker`) is applied in its 3x3 blocks: lin' = R^T (lin - p x ang), ang' = R^T ang.
     """
     tf = joint_transforms(chain, q) if tf is None else tf
     m = chain.m
     v = [np.asarray(nu, dtype=float)]
     a = [np.asarray(a0, dtype=float)]
     for i, (R, p) in enumerate(tf):
-        X = plucker(R, p)
-        S = np.concatenate((np.zeros(3), chain.axis[i]))
-        vi = X @ v[-1] + S * qd[i]
-        a.append(X @ a[-1] + S * qdd[i] + cross_motion(vi, S * qd[i]))
+        vp, ap, ax = v[-1], a[-1], chain.axis[i]
+        RT = R.T
+        w = RT @ vp[3:] + ax * qd[i]
+        vi = np.concatenate((RT @ (vp[:3] - cross(p, vp[3:])), w))
+        # a_i = X a_p + S qdd + v_i x (S qd), with S qd = [0; ax qd]
+        sqd = ax * qd[i]
+        ai = np.concatenate((RT @ (ap[:3] - cross(p, ap[3:])) + cross(vi[:3], sqd),
+                             RT @ ap[3:] + ax * qdd[i] + cross(w, sqd)))
         v.append(vi)
+        a.append(ai)
     f = []
     for b in range(m + 1):
         I = chain.inertia[b]
@@ -192,7 +198,7 @@ def rnea(chain: Chain, q, nu, qd, a0, qdd, f_ext=None, tf=None) -> np.ndarray:
         tau[6 + i - 1] = chain.axis[i - 1] @ f[i][3:]
         # f_parent += X^T f_i
         fl = R @ f[i][:3]
-        f[i - 1] = f[i - 1] + np.concatenate((fl, R @ f[i][3:] + np.cross(p, fl)))
+        f[i - 1] = f[i - 1] + np.concatenate((fl, R @ f[i][3:] + cross(p, fl)))
     tau[0:6] = f[0]
     return tau
 
@@ -231,7 +237,7 @@ def hydrostatic_wrenches(chain: Chain, R_nb: np.ndarray, poses, g: float, rho: f
         for h in chain.hydro[b]:
             Fw = h.mass * g * down
             Fb = -rho * g * h.volume * down
-            w += np.concatenate((Fw + Fb, np.cross(h.com, Fw) + np.cross(h.cob, Fb)))
+            w += np.concatenate((Fw + Fb, cross(h.com, Fw) + cross(h.cob, Fb)))
         out.append(w)
     return out
 

@@ -1,0 +1,116 @@
+"""The `uvms` command.
+
+    uvms scenarios                               list the shipped scenarios
+    uvms simulate SCENARIO --controller NAME     one run: table, CSV, report folder
+    uvms compare SCENARIO [--controllers a,b]    all controllers on one scenario
+    uvms demo                                    the paper's two experiments, all controllers
+    uvms tune-grid                               the fair tuning protocol (writes tuned_gains.toml)
+
+User errors (bad files, unknown names, impossible states) print one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .errors import UVMSError
+
+DEMO_SCENARIOS = ("exp1_heading", "exp2_end_effector")
+
+
+def _controllers(arg: str | None) -> list[str]:
+    from .controllers import CONTROLLERS
+
+    names = list(CONTROLLERS) if not arg else [c.strip() for c in arg.split(",") if c.strip()]
+    for c in names:
+        if c not in CONTROLLERS:
+            raise UVMSError(f"controller '{c}': expected one of {sorted(CONTROLLERS)}")
+    return names
+
+
+def _run_all(scenario: str, controllers: list[str], out: Path, duration: float | None,
+             tuned: bool) -> list:
+    from . import metrics
+    from .report import write_report
+    from .scenario import load_scenario
+    from .simulate import run
+    from .tuning import load_tuned
+
+    sc = load_scenario(scenario)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for c in controllers:
+        t0 = time.perf_counter()
+        gains = sc.make_gains(overrides=load_tuned(c) if tuned else None)
+        r = run(sc, c, gains=gains, duration=duration)
+        r.to_csv(out / f"{sc.name}_{c}.csv")
+        print(f"  {sc.name}: {c:12s} done in {time.perf_counter() - t0:5.1f} s", flush=True)
+        runs.append(r)
+    metrics.write_summary_csv(runs, out / f"{sc.name}_metrics.csv")
+    write_report(runs, out, title=f"{sc.name}: {sc.description}")
+    print()
+    print(metrics.table(runs))
+    print(f"\nresults and report: {out}/")
+    return runs
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="uvms", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("scenarios", help="list the shipped scenarios")
+    p = sub.add_parser("simulate", help="run one scenario with one controller")
+    p.add_argument("scenario")
+    p.add_argument("--controller", "-c", required=True)
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--duration", type=float, default=None, help="override the scenario's duration (s)")
+    p.add_argument("--untuned", action="store_true", help="ignore tuned_gains.toml")
+    p = sub.add_parser("compare", help="run one scenario with every controller")
+    p.add_argument("scenario")
+    p.add_argument("--controllers", default=None, help="comma-separated (default: all)")
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--duration", type=float, default=None)
+    p.add_argument("--untuned", action="store_true")
+    p = sub.add_parser("demo", help="the paper's two experiments with every controller")
+    p.add_argument("--out", type=Path, default=Path("reports/demo"))
+    p.add_argument("--duration", type=float, default=None)
+    p = sub.add_parser("tune-grid", help="the fair tuning protocol on the calm scenarios")
+    p.add_argument("--controllers", default=None)
+    p.add_argument("--duration", type=float, default=None)
+    p.add_argument("--write", action="store_true", help="write uvms_fmu/scenarios/tuned_gains.toml")
+    args = ap.parse_args(argv)
+    try:
+        if args.cmd == "scenarios":
+            from .scenario import list_scenarios, load_scenario
+
+            for name in list_scenarios():
+                print(f"{name:24s} {load_scenario(name).description}")
+        elif args.cmd == "simulate":
+            c = _controllers(args.controller)
+            out = args.out or Path("results") / f"{Path(args.scenario).stem}_{c[0]}"
+            _run_all(args.scenario, c, out, args.duration, not args.untuned)
+        elif args.cmd == "compare":
+            out = args.out or Path("results") / Path(args.scenario).stem
+            _run_all(args.scenario, _controllers(args.controllers), out, args.duration, not args.untuned)
+        elif args.cmd == "demo":
+            for s in DEMO_SCENARIOS:
+                print(f"== {s}")
+                _run_all(s, _controllers(None), args.out / s, args.duration, True)
+        elif args.cmd == "tune-grid":
+            from .tuning import tune, write_tuned
+
+            tuned = tune(_controllers(args.controllers), duration=args.duration)
+            for c, v in tuned.items():
+                print(f"{c:12s} w = {v['w']} rad/s, cost {v['cost']:.4g}")
+            if args.write:
+                print(f"wrote {write_tuned(tuned)}")
+    except UVMSError as exc:
+        print(f"uvms: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
