@@ -127,7 +127,7 @@ def test_rms_and_max_error_known_values():
     # window [5, 10] s: y is zero there
     rms_w = metrics.rms_error(r, t_from=5.0)
     assert rms_w[1] == 0.0 and rms_w[0] == pytest.approx(0.3)
-    assert metrics.max_abs_error(r, t_to=0.05)[3] == pytest.approx(0.25)
+    assert metrics.max_abs_error(r, t_to=0.1)[3] == pytest.approx(0.25)
     with pytest.raises(ValueError, match="holds no samples"):
         metrics.rms_error(r, t_from=20.0)
 
@@ -219,14 +219,14 @@ def test_chattering_index_square_wave():
     k = np.arange(r.n_samples)
     square = np.where((k // 100) % 2 == 0, 0.5, -0.5)  # flips at k = 100, 200, ..., 1000: 10 flips
     r.esc[:, 0] = square  # each flip |delta| = 1
-    r.esc[:, 1] = 0.8 * square  # each flip 1.6
+    r.esc[:, 1] = 0.8 * square  # +-0.4: each flip 0.8
     r.esc[:, 2] = 0.2  # constant: no variation
     r.esc[:, 3] = np.linspace(-1.0, 1.0, r.n_samples)  # monotone ramp: variation 2
     tv = metrics.esc_total_variation(r)
-    np.testing.assert_allclose(tv, [10.0, 16.0, 0.0, 2.0])
-    assert metrics.chattering_index(r) == pytest.approx(28.0 / 10.0)
+    np.testing.assert_allclose(tv, [10.0, 8.0, 0.0, 2.0])
+    assert metrics.chattering_index(r) == pytest.approx(20.0 / 10.0)
     # window [0, 1.5] s: one flip of each square (at t = 1), ramp 0.3
-    assert metrics.chattering_index(r, t_to=1.5) == pytest.approx((1.0 + 1.6 + 0.3) / 1.5)
+    assert metrics.chattering_index(r, t_to=1.5) == pytest.approx((1.0 + 0.8 + 0.3) / 1.5)
 
 
 # --------------------------------------------------------------------------- observer
@@ -296,5 +296,7 @@ def test_write_summary_csv(tmp_path):
     p = metrics.write_summary_csv([a, b], tmp_path / "summary.csv")
     rows = list(csv.DictReader(p.open()))
     assert [r["controller"] for r in rows] == ["dob", "smc"]
-    assert float(rows[1]["rms_psi"]) == 0.2  # rad, exact
+    s = metrics.summary(b)
+    assert float(rows[1]["rms_psi"]) == s["rms_psi"]  # rad, written exactly
+    assert s["rms_psi"] == pytest.approx(0.2)
     assert set(metrics.summary(a)) <= set(rows[0])

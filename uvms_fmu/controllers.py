@@ -161,7 +161,8 @@ class Controller:
     name = "base"
     uses_observer = False
 
-    def __init__(self, model: NominalModel, gains: Gains, allocator: Allocator, h: float):
+    def __init__(self, model: NominalModel, gains: Gains, allocator: Allocator | None, h: float):
+        """allocator=None: no thrusters, the body wrench is the output (tests, wrench-level plants)."""
         if not h > 0:
             raise UVMSError(f"internal step h: expected > 0, got {h}")
         self.model, self.gains, self.alloc, self.h = model, gains, allocator, h
@@ -203,9 +204,13 @@ class Controller:
         e, edot = tracking_error(ref, xi, xidot)
         tau, U, d_hat = self.law(task, ref, e, edot, xidot)
         tau_b = task.J.T @ tau
-        thrust, esc = self.alloc(tau_b[0:6])
         tau_q = np.clip(tau_b[6:], -self.effort, self.effort)
-        tau_b_applied = np.concatenate((self.alloc.B @ thrust, tau_q))
+        if self.alloc is None:  # wrench output: the importer applies tau_b[0:6] itself
+            thrust = esc = np.zeros(0)
+            tau_b_applied = np.concatenate((tau_b[0:6], tau_q))
+        else:
+            thrust, esc = self.alloc(tau_b[0:6])
+            tau_b_applied = np.concatenate((self.alloc.B @ thrust, tau_q))
         tau_applied = task.J_inv.T @ tau_b_applied
         for _ in range(n_sub):
             self.integrate(task, e, U, xidot, tau_applied, self.h)

@@ -233,8 +233,14 @@ class EndEffectorPlanner:
     Joint limits: the factor l_j(q) = 1 + limit_gain smoothstep(1 - delta_j / limit_margin), with
     delta_j the distance of q_j to its nearer limit, makes a joint expensive (stiff) as it enters
     the margin band, so the other joints and the vehicle take over; the clip above is only a last
-    safety that stops a joint exactly at its limit. (No null-space pull toward home: it would move
-    the vehicle to bring the arm back and undo the near-goal stage.)
+    safety that stops a joint exactly at its limit. The weight does not look at the direction of
+    motion, so a joint inside its margin is also slow to move away from the limit (simple and
+    smooth; Chan & Dubey's direction-aware weight would be the refinement). No null-space pull toward
+    home: it would move the vehicle to bring the arm back and undo the near-goal stage.
+
+    Experiment 2 with the default preset (goal = EE + [1.8, 1.2, 0] m, T = 40 s, h = 0.01 s): the
+    vehicle makes > 99.9 % of the EE motion in the first 20 s, the arm ~44 % of the last 0.2 m
+    (about 1 % with uniform weights); tests/test_planner.py checks these numbers.
     """
 
     def __init__(self, params: UVMSParams, xi0, goal_ned, t0: float, T: float, near_radius: float = 0.2,

@@ -34,8 +34,8 @@ from .results import LINEAR_AXES, VEHICLE_AXES, RunResult
 #: Columns of the report's two tables.
 TRACKING_KEYS = ("rms_x", "rms_y", "rms_z", "rms_phi", "rms_theta", "rms_psi",
                  "max_theta", "max_psi", "settle_psi", "ee_final", "ee_rms", "ee_max")
-EFFORT_KEYS = ("effort_mean", "effort_rms", "effort_energy", "chatter",
-               "obs_rms_x", "obs_rms_y", "obs_rms_z", "obs_rms_phi", "obs_rms_theta", "obs_rms_psi")
+EFFORT_KEYS = ("effort_mean", "effort_rms", "effort_energy", "chatter")
+OBSERVER_KEYS = ("obs_rms_x", "obs_rms_y", "obs_rms_z", "obs_rms_phi", "obs_rms_theta", "obs_rms_psi")
 
 _DPI = 110
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
@@ -48,15 +48,27 @@ def safe_name(name: str) -> str:
     return s or "_"
 
 
-def _new_figure(nrows: int, ncols: int, height_per_row: float = 2.4, width: float = 9.0):
-    fig = Figure(figsize=(width, max(2.8, height_per_row * nrows + 0.8)))
+def _new_figure(nrows: int, ncols: int, height_per_row: float = 2.4, width: float = 9.0,
+                hspace: float = 0.3):
+    """A figure of nrows x ncols panels sharing the time axis, with fixed margins (in inches, so
+    that they do not depend on the figure size; cheaper than tight_layout)."""
+    height = height_per_row * nrows + 1.6
+    fig = Figure(figsize=(width, height))
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)
+    fig.subplots_adjust(left=0.9 / width, right=1 - 0.25 / width, bottom=0.55 / height,
+                        top=1 - 1.05 / height, hspace=hspace, wspace=0.28 if ncols > 1 else 0.2)
     return fig, axes
 
 
+def _legend_above(ax) -> None:
+    """The figure's legend (the entries of `ax`) in one or two rows above `ax`, outside the data."""
+    n = len(ax.get_legend_handles_labels()[1])
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.02), ncol=min(max(n, 1), 6), fontsize=8,
+              frameon=False, borderaxespad=0.0)
+
+
 def _save(fig: Figure, path: Path) -> Path:
-    fig.tight_layout()
     fig.savefig(path, dpi=_DPI, metadata={"Software": None})
     return path
 
@@ -100,8 +112,8 @@ def plot_attitude(runs: list[RunResult], path: Path, title: str) -> Path:
         _plot_reference(ax, runs, lambda r: _deg(r.xi_d[:, r.axis(axis)]), colors)
         ax.set_ylabel(f"{label} (deg)")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    axes[0, 0].set_title(f"{title}: attitude (a) heading, (b) pitch")
+    _legend_above(axes[0, 0])
+    fig.suptitle(f"{title}: attitude (a) heading, (b) pitch")
     axes[-1, 0].set_xlabel("time (s)")
     return _save(fig, path)
 
@@ -122,8 +134,8 @@ def plot_end_effector(runs: list[RunResult], path: Path, title: str) -> Path:
     ax.set_ylabel("|ee - ee_d| (m)")
     for a in axes[:, 0]:
         a.grid(True, alpha=0.3)
-        a.legend(loc="best", fontsize=8)
-    axes[0, 0].set_title(f"{title}: end-effector trajectory (a) x, (b) y (NED)")
+    _legend_above(axes[0, 0])
+    fig.suptitle(f"{title}: end-effector trajectory (a) x, (b) y (NED)")
     axes[-1, 0].set_xlabel("time (s)")
     return _save(fig, path)
 
@@ -141,7 +153,7 @@ def plot_errors(runs: list[RunResult], path: Path, title: str) -> Path:
                     label=r.controller)
         ax.set_ylabel(f"e_{axis} ({'m' if linear else 'deg'})")
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize=8)
+    _legend_above(axes[0, 0])
     fig.suptitle(f"{title}: tracking errors xi_d - xi")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
@@ -150,7 +162,7 @@ def plot_errors(runs: list[RunResult], path: Path, title: str) -> Path:
 
 def plot_esc(runs: list[RunResult], path: Path, title: str) -> Path:
     """Normalised ESC commands of all thrusters, one panel per run (shows chattering)."""
-    fig, axes = _new_figure(len(runs), 1, 2.2)
+    fig, axes = _new_figure(len(runs), 1, 2.2, hspace=0.45)
     for ax, r in zip(axes[:, 0], runs):
         for i, name in enumerate(r.thruster_names):
             ax.plot(r.t, r.esc[:, i], lw=0.8, label=name)
@@ -178,7 +190,7 @@ def plot_disturbance(runs: list[RunResult], path: Path, title: str) -> Path:
             ax.plot(r.t, r.d_true[:, i], "--", color=c, lw=1.0, alpha=0.8, label=f"{r.controller} d_true")
         ax.set_ylabel(f"d_{axis} ({'N' if axis in LINEAR_AXES else 'N m'})")
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize=7)
+    _legend_above(axes[0, 0])
     fig.suptitle(f"{title}: estimated vs true lumped disturbance")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
@@ -231,9 +243,11 @@ def write_report(runs: list[RunResult], out_dir, title: str = "UVMS controller c
                "Controllers: " + ", ".join(f"`{r.controller}`" for r in group), "",
                "Tracking (angles in deg):", "", "```",
                metrics.table(group, _table_keys(group, TRACKING_KEYS) or ["rms_psi"]).rstrip("\n"), "```", "",
-               "Effort, chattering and observer error:", "", "```",
-               metrics.table(group, _table_keys(group, EFFORT_KEYS) or ["effort_mean"]).rstrip("\n"),
-               "```", ""]
+               "Effort and chattering:", "", "```",
+               metrics.table(group, EFFORT_KEYS).rstrip("\n"), "```", ""]
+        if observers:
+            md += ["Observer error RMS(d_hat - d_true), observer controllers only:", "", "```",
+                   metrics.table(observers, OBSERVER_KEYS).rstrip("\n"), "```", ""]
         for _, caption, p in images:
             md += [f"![{caption}]({p.name})", ""]
 

@@ -230,7 +230,7 @@ class RunResult:
             dt = float(t[1] - t[0]) if N > 1 else math.nan
         z = lambda w: np.zeros((N, w))  # noqa: E731
         return cls(scenario, controller, list(axis_names), list(thruster_names), dt, t.copy(),
-                   z(n), z(n), z(n), z(n), z(n), z(k), z(k), z(n - 6), z(n), z(n), z(3),
+                   z(n), z(n), z(n), z(n), z(n), z(k), z(k), z(max(n - 6, 0)), z(n), z(n), z(3),
                    np.full((N, 3), np.nan), dict(meta or {}))
 
     # ------------------------------------------------------------------ files

@@ -146,16 +146,28 @@ def load_scenario(path: str | Path) -> Scenario:
     if seed != int(seed):
         raise ConfigError(src, "scenario.seed", "a non-negative integer", seed)
     log_every = s.number("log_every", positive=True, default=1)
+    if log_every != int(log_every):
+        raise ConfigError(src, "scenario.log_every", "a positive integer", log_every)
     s.close()
     for key, val in (("dt_plant", dt_plant), ("h", h)):
         if not _divides(val, dt):
             raise ConfigError(src, f"scenario.{key}", f"a step that divides dt = {dt} s", val)
 
-    mt = root.table("model")
-    vehicle = load_vehicle(mt.string("vehicle", default="bluerov2_heavy"))
-    arm = load_arm(mt.string("arm", default="alpha5"))
-    nominal_vehicle = load_vehicle(mt.string("nominal_vehicle", default=vehicle.source))
-    nominal_arm = load_arm(mt.string("nominal_arm", default=arm.source))
+    mt = root.table("model") if "model" in root.data else _Table(src, {}, "model")
+
+    def preset(loader, key, default):
+        name = mt.string(key, default=default)
+        try:
+            return loader(name)
+        except ConfigError as exc:
+            if exc.field == "<preset>":  # an unknown name: say where it was asked for
+                raise ConfigError(src, f"model.{key}", exc.expected, name) from None
+            raise
+
+    vehicle = preset(load_vehicle, "vehicle", "bluerov2_heavy")
+    arm = preset(load_arm, "arm", "alpha5")
+    nominal_vehicle = preset(load_vehicle, "nominal_vehicle", vehicle.source)
+    nominal_arm = preset(load_arm, "nominal_arm", arm.source)
     am_scale = mt.number("nominal_added_mass_scale", positive=True, default=1.0)
     d_scale = mt.number("nominal_damping_scale", nonneg=True, default=1.0)
     mt.close()
@@ -183,7 +195,7 @@ def load_scenario(path: str | Path) -> Scenario:
                 mu=tuple(ct.vector("mu", 3, nonneg=True, default=[0.1, 0.1, 0.1])),
                 q=tuple(ct.vector("q", 3, nonneg=True, default=[1e-4, 1e-5, 1e-5])))
         except ConfigError as exc:
-            raise ConfigError(src, f"current.{exc.field}", exc.expected, exc.actual) from None
+            raise ConfigError(src, exc.field if exc.source == src else f"current.{exc.field}", exc.expected, exc.actual) from None
         ct.close()
 
     segments = []
@@ -247,9 +259,18 @@ def load_scenario(path: str | Path) -> Scenario:
         gains = dict(root.data["gains"])
         root.used.add("gains")
         known = {f.name for f in fields(Gains)}
-        for k in gains:
+        for k, v in gains.items():
             if k not in known:
                 raise ConfigError(src, f"gains.{k}", f"one of the gain names {sorted(known)}", k)
+            if k == "adaptive":
+                ok = isinstance(v, bool)
+            else:
+                items = v if isinstance(v, list) else [v]
+                ok = bool(items) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                         and math.isfinite(x) and x >= 0 for x in items)
+            if not ok:
+                raise ConfigError(src, f"gains.{k}", "true/false" if k == "adaptive" else
+                                  "a number >= 0 or a list of numbers >= 0", v)
 
     sensors = SensorNoise()
     if "sensors" in root.data:
