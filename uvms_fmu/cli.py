@@ -79,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("tune-grid", help="the fair tuning protocol on the calm scenarios")
     p.add_argument("--controllers", default=None)
     p.add_argument("--duration", type=float, default=None)
+    p.add_argument("--grid", default=None, help="comma-separated bandwidths in rad/s (default: tuning.GRID)")
     p.add_argument("--write", action="store_true", help="write uvms_fmu/scenarios/tuned_gains.toml")
     args = ap.parse_args(argv)
     try:
@@ -99,13 +100,17 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"== {s}")
                 _run_all(s, _controllers(None), args.out / s, args.duration, True)
         elif args.cmd == "tune-grid":
-            from .tuning import tune, write_tuned
+            from .tuning import GRID, tune, write_tuned
 
-            tuned = tune(_controllers(args.controllers), duration=args.duration)
+            try:
+                grid = tuple(float(w) for w in args.grid.split(",")) if args.grid else GRID
+            except ValueError:
+                raise UVMSError(f"--grid: expected comma-separated numbers, got {args.grid!r}") from None
+            tuned = tune(_controllers(args.controllers), grid=grid, duration=args.duration)
             for c, v in tuned.items():
                 print(f"{c:12s} w = {v['w']} rad/s, cost {v['cost']:.4g}")
             if args.write:
-                print(f"wrote {write_tuned(tuned)}")
+                print(f"wrote {write_tuned(tuned, note=f'grid {grid} rad/s')}")
     except UVMSError as exc:
         print(f"uvms: error: {exc}", file=sys.stderr)
         return 2

@@ -268,6 +268,19 @@ class SMCController(Controller):
         return tau, s, np.zeros(n)
 
 
+class SMCBoundaryLayerController(SMCController):
+    """SMC with the same boundary layer as the paper's law (sat(s / phi), phi = gains.phi): the
+    practitioner's SMC, so that smoothness is compared at equal boundary layers too."""
+
+    name = "smc_bl"
+
+    def law(self, task, ref, e, edot, xidot):
+        g, n = self.gains, self.n
+        tau, s = smc_law(task, e, edot, ref.xiddot_d, _vec(g.smc_lambda, n, "smc_lambda"),
+                         _vec(g.smc_Ks, n, "smc_Ks"), _vec(g.phi, n, "phi"))
+        return tau, s, np.zeros(n)
+
+
 class PIDController(Controller):
     name = "pid"
 
@@ -276,7 +289,8 @@ class PIDController(Controller):
         return pid_law(task, e, edot, self.int_e, Kp, Ki, Kd), edot + e, np.zeros(self.n)
 
 
-CONTROLLERS = {c.name: c for c in (DOBController, NoObserverController, SMCController, PIDController)}
+CONTROLLERS = {c.name: c for c in (DOBController, NoObserverController, SMCController,
+                                    SMCBoundaryLayerController, PIDController)}
 
 
 def make_controller(name: str, model: NominalModel, gains: Gains, allocator: Allocator, h: float):

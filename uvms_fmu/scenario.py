@@ -121,14 +121,17 @@ def resolve_scenario(path: str | Path) -> Path:
     if p.exists():
         return p
     shipped = SCENARIO_DIR / f"{p.stem}.toml"
-    if shipped.exists():
+    if shipped.exists() and p.stem not in NOT_SCENARIOS:
         return shipped
-    known = sorted(x.stem for x in SCENARIO_DIR.glob("*.toml"))
+    known = list_scenarios()
     raise ConfigError(str(path), "<scenario>", f"a scenario file or one of {known}", str(path))
 
 
+NOT_SCENARIOS = {"tuned_gains"}  # other data kept beside the scenarios
+
+
 def list_scenarios() -> list[str]:
-    return sorted(x.stem for x in SCENARIO_DIR.glob("*.toml"))
+    return sorted(x.stem for x in SCENARIO_DIR.glob("*.toml") if x.stem not in NOT_SCENARIOS)
 
 
 def load_scenario(path: str | Path) -> Scenario:

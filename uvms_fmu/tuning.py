@@ -8,6 +8,7 @@ scaled by the controller's inertia M):
 - dob / no_observer: C1 = 2 w, C2 = w^2, Kp = w, sigma = 0.05 w, phi = 0.05, observer K_bw = 4 w
   (the same w for both: the ablation differs only by d_hat = 0);
 - smc: lambda = w, Ks = 0.3 w (m/s^2 per unit sign), phi = 0 (the classic sign function);
+- smc_bl: the same with the paper's law's boundary layer phi = 0.05 (sat(s / phi));
 - pid: triple pole at -w on the nominal diagonal inertia: Kd = 3 w m_ii, Kp = 3 w^2 m_ii, Ki = w^3 m_ii.
 
 Cost of one run (undisturbed scenario): J = sum over the six vehicle axes and the joints of
@@ -38,6 +39,8 @@ def family(controller: str, w: float) -> dict:
         return {"C1": 2 * w, "C2": w * w, "Kp": w, "sigma": 0.05 * w, "phi": 0.05, "K_bw": 4 * w}
     if controller == "smc":
         return {"smc_lambda": w, "smc_Ks": 0.3 * w, "smc_phi": 0.0}
+    if controller == "smc_bl":
+        return {"smc_lambda": w, "smc_Ks": 0.3 * w, "phi": 0.05}
     if controller == "pid":
         return {"pid_wn": w}
     raise UVMSError(f"controller '{controller}': expected one of {sorted(CONTROLLERS)}")
@@ -82,7 +85,7 @@ def tune(controllers=tuple(CONTROLLERS), scenarios=TUNING_SCENARIOS, grid=GRID, 
 
 
 def write_tuned(tuned: dict[str, dict], path: Path = TUNED_GAINS, note: str = "") -> Path:
-    lines = ["# Written by `uvms tune-grid` (uvms_fmu/tuning.py): the fair comparison protocol.",
+    lines = ["# Written by uvms_fmu.tuning.tune + write_tuned (what `uvms tune-grid --write` runs), the fair comparison protocol.",
              f"# {note}".rstrip(), ""]
     for c, vals in tuned.items():
         lines.append(f"[{c}]")
