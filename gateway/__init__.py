@@ -1,1 +1,5 @@
-"""The bus gateway (DroneCAN / MAVLink host of the controller FMU). Not built yet."""
+"""The bus gateway.
+
+Built so far: the DroneCAN and VESC CAN codecs (``gateway.dronecan``, ``gateway.vesc``) and the uvms
+MAVLink dialect (``gateway.mavlink``). The FMU host, the fixed-rate loop and safety come later.
+"""

@@ -81,6 +81,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None)
     p.add_argument("--grid", default=None, help="comma-separated bandwidths in rad/s (default: tuning.GRID)")
     p.add_argument("--write", action="store_true", help="write uvms_fmu/scenarios/tuned_gains.toml")
+    p = sub.add_parser("build", help="generate, compile and zip the native FMUs")
+    p.add_argument("--fmi", choices=("2", "3", "both"), default="both", help="FMI version(s)")
+    p.add_argument("--vehicle", default="bluerov2_heavy", help="vehicle preset (name or TOML file)")
+    p.add_argument("--arm", default="alpha5", help="arm preset (name or TOML file)")
+    p.add_argument("--out", type=Path, default=Path("build/fmus"))
     args = ap.parse_args(argv)
     try:
         if args.cmd == "scenarios":
@@ -96,9 +101,16 @@ def main(argv: list[str] | None = None) -> int:
             out = args.out or Path("results") / Path(args.scenario).stem
             _run_all(args.scenario, _controllers(args.controllers), out, args.duration, not args.untuned)
         elif args.cmd == "demo":
-            for s in DEMO_SCENARIOS:
+            from .claims import report
+
+            runs = {}
+            for s in DEMO_SCENARIOS + ("exp1_heading_calm",):
                 print(f"== {s}")
-                _run_all(s, _controllers(None), args.out / s, args.duration, True)
+                runs[s] = _run_all(s, _controllers(None), args.out / s, args.duration, True)
+            claims = args.out / "claims.md"
+            claims.write_text(report(runs["exp1_heading"], runs["exp2_end_effector"],
+                                     runs["exp1_heading_calm"]))
+            print(f"the paper's claims, measured: {claims}")
         elif args.cmd == "tune-grid":
             from .tuning import GRID, tune, write_tuned
 
@@ -111,6 +123,11 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{c:12s} w = {v['w']} rad/s, cost {v['cost']:.4g}")
             if args.write:
                 print(f"wrote {write_tuned(tuned, note=f'grid {grid} rad/s')}")
+        elif args.cmd == "build":
+            from .fmu.build import build
+
+            for f in build(args.fmi, args.vehicle, args.arm, args.out):
+                print(f"FMI {f.fmi_version}: {f.path}")
     except UVMSError as exc:
         print(f"uvms: error: {exc}", file=sys.stderr)
         return 2
