@@ -29,7 +29,7 @@ from .controllers import CONTROLLERS, Gains
 from .errors import ConfigError, UVMSError
 
 TUNED_GAINS = Path(__file__).parent / "scenarios" / "tuned_gains.toml"
-GRID = (0.3, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8)
+GRID = (0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6)
 TUNING_SCENARIOS = ("exp1_heading_calm", "exp2_end_effector_calm")
 
 

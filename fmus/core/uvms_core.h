@@ -9,18 +9,37 @@
  *   controllers.py-> uvms_ctrl_*             (dob, no_observer, smc, smc_bl, pid)
  *   thrusters.py  -> uvms_allocate, uvms_force_from_command, uvms_command_from_force
  *   planner.py    -> uvms_planner_*          (quintic / sine segments, CLIK end-effector planner)
+ *   currents.py   -> uvms_gauss_markov_*, uvms_current_ned (the normal draws are an input)
+ *   preset.py     -> uvms_params_check       (the loaders' numeric rules)
+ * uvms_fmu/cparams.py mirrors these structs in ctypes and converts the Python presets and gains;
+ * tests/test_core_c.py checks the port against numpy (1e-12 absolute for CRBA/RNEA, 1e-9
+ * relative elsewhere; the errors measured are ~1e-13 or less).
  *
  * Rules: pure functions over (const parameters, workspace/state, inputs, outputs); no heap
  * allocation, no printing, no global mutable state. Sizes are fixed by the UVMS_MAX_* bounds; the
  * actual sizes (m joints, n_thr thrusters) are fields of the parameter structs. Functions that can
  * fail return 0 on success and a nonzero UVMS_E_* code, writing a message (that names the variable,
- * the value and the rule) into msg[msg_len] when msg is not NULL.
+ * the value and the rule) into msg[msg_len] when msg is not NULL (formatted with vsnprintf; libc
+ * use is that, memcpy/memset/strcmp and libm). Sources: every .c file in fmus/core except
+ * bench_core.c (a timing harness with a main()); C99/C11, link -lm. -ffp-contract=off keeps the
+ * results closest to numpy's (the tests also pass with FMA contraction, e.g. -O3 -march=native).
  * Units SI, angles in rad. Spatial vectors [linear; angular], Fossen's conventions.
  */
 #ifndef UVMS_CORE_H
 #define UVMS_CORE_H
 
 #include <stddef.h>
+
+/* Exported symbols: the core is compiled with -fvisibility=hidden; a shared library that exposes
+ * the core itself (the test library, UVMS_BUILD_TEST, or UVMS_BUILD_SHARED) marks its API
+ * visible. Inside an FMU the core stays hidden and only the FMI functions are exported. */
+#ifndef UVMS_API
+#if (defined(UVMS_BUILD_TEST) || defined(UVMS_BUILD_SHARED)) && defined(__GNUC__)
+#define UVMS_API __attribute__((visibility("default")))
+#else
+#define UVMS_API
+#endif
+#endif
 
 #define UVMS_MAX_JOINTS 8
 #define UVMS_MAX_N (6 + UVMS_MAX_JOINTS)
@@ -65,8 +84,15 @@ typedef struct {
 } uvms_params;
 
 /* Checks every rule of preset.py's loader that applies to numbers (positive masses, positive
- * definite inertias, unit directions, monotone curve, rank-6 allocation, home within limits). */
-int uvms_params_check(const uvms_params *p, char *msg, size_t msg_len);
+ * definite inertias, unit directions, monotone curve, rank-6 allocation, home within limits), plus
+ * the sizes (1 <= n_thr <= UVMS_MAX_THRUSTERS, 1 <= m <= UVMS_MAX_JOINTS, 2 <= n_curve <=
+ * UVMS_MAX_CURVE), finiteness of every used field and rho, g, payload_mass >= 0. The message names
+ * the field path, the value and the rule, e.g. "mass = -1: must be > 0". */
+UVMS_API int uvms_params_check(const uvms_params *p, char *msg, size_t msg_len);
+
+/* sizeof of a core struct by its type name ("uvms_params", "uvms_ctrl", ...), 0 if unknown: lets a
+ * binding (uvms_fmu/cparams.py) check that its mirror has the C layout. */
+UVMS_API size_t uvms_sizeof(const char *type_name);
 
 /* ---------------------------------------------------------------- rigid-body chain (rigidbody.py) */
 typedef struct {
@@ -84,20 +110,29 @@ typedef struct {
     double ee_R[3][3], ee_p[3];
 } uvms_chain;
 
-void uvms_chain_build(const uvms_params *p, uvms_chain *ch);
-void uvms_crba(const uvms_chain *ch, const double *q, double *M /* (6+m)^2 row-major */);
-/* f_ext: (m+1) x 6 wrenches (body frames) or NULL; tau: 6+m */
-void uvms_rnea(const uvms_chain *ch, const double *q, const double *nu, const double *qd,
-               const double *a0, const double *qdd, const double (*f_ext)[6], double *tau);
-void uvms_end_effector(const uvms_chain *ch, const double *q, double R[3][3], double p[3]);
+/* p must pass uvms_params_check (not re-checked here) */
+UVMS_API void uvms_chain_build(const uvms_params *p, uvms_chain *ch);
+UVMS_API void uvms_crba(const uvms_chain *ch, const double *q, double *M /* (6+m)^2 row-major */);
+/* f_ext: (m+1) x 6 wrenches (body frames) or NULL; tau: 6+m.
+ * (ISO C before C2x: a non-const double (*)[6] argument needs a cast to const double (*)[6].) */
+UVMS_API void uvms_rnea(const uvms_chain *ch, const double *q, const double *nu, const double *qd,
+                        const double *a0, const double *qdd, const double (*f_ext)[6], double *tau);
+/* end-effector orientation and position in the vehicle frame (end_effector_pose) */
+UVMS_API void uvms_end_effector(const uvms_chain *ch, const double *q, double R[3][3], double p[3]);
+/* planner.ee_position_ned: eta[0:3] + R_nb(Theta) p_ee(q), xi = [eta; q] (6 + m) */
+UVMS_API void uvms_ee_position_ned(const uvms_chain *ch, const double *xi, double p[3]);
 
 /* ---------------------------------------------------------------- thrusters (thrusters.py) */
-void uvms_allocation_matrix(const uvms_params *p, double B[6][UVMS_MAX_THRUSTERS]);
-double uvms_force_from_command(const uvms_params *p, double c);
-double uvms_command_from_force(const uvms_params *p, double f);
-/* enabled: n_thr flags (nonzero = enabled) or NULL; weights or NULL; u: n_thr forces out */
-void uvms_allocate(const double B[6][UVMS_MAX_THRUSTERS], int n_thr, const double tau[6],
-                   double f_min, double f_max, const int *enabled, const double *weights, double *u);
+/* columns >= n_thr are zero */
+UVMS_API void uvms_allocation_matrix(const uvms_params *p, double B[6][UVMS_MAX_THRUSTERS]);
+UVMS_API double uvms_force_from_command(const uvms_params *p, double c);
+UVMS_API double uvms_command_from_force(const uvms_params *p, double f);
+/* enabled: n_thr flags (nonzero = enabled) or NULL; weights or NULL; u: n_thr forces out.
+ * The pseudo-inverse is the eigen-decomposition one of thrusters._sym_pinv (cyclic Jacobi, same
+ * PINV_RTOL = 1e-10 relative threshold). */
+UVMS_API void uvms_allocate(const double B[6][UVMS_MAX_THRUSTERS], int n_thr, const double tau[6],
+                            double f_min, double f_max, const int *enabled, const double *weights,
+                            double *u);
 
 /* ---------------------------------------------------------------- plant (plant.py) */
 typedef struct {
@@ -115,15 +150,25 @@ typedef struct {
     double eta[6], q[UVMS_MAX_JOINTS], nu[6], qd[UVMS_MAX_JOINTS], c_act[UVMS_MAX_THRUSTERS];
 } uvms_plant_state;
 
-int uvms_plant_init(const uvms_params *p, uvms_plant_switches sw, uvms_plant_model *pm, char *msg,
-                    size_t msg_len);
-/* zetadot (6+m) at a state, as PlantModel.dynamics; v_c_ned: current (m/s) */
-int uvms_plant_dynamics(const uvms_plant_model *pm, const uvms_plant_state *x, const double *tau_q,
-                        const double v_c_ned[3], double *zetadot, double *thrust, char *msg,
-                        size_t msg_len);
-/* One RK4 step of dt with c_cmd (n_thr) and tau_q (m) held, as Plant.step */
-int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
-                    const double *tau_q, const double v_c_ned[3], char *msg, size_t msg_len);
+/* checks p (uvms_params_check); a payload change = a new init with p.payload_mass changed */
+UVMS_API int uvms_plant_init(const uvms_params *p, uvms_plant_switches sw, uvms_plant_model *pm,
+                             char *msg, size_t msg_len);
+/* zetadot (6+m) at a state, as PlantModel.dynamics; v_c_ned: current (m/s); thrust (n_thr, N) or
+ * NULL. UVMS_E_NONFINITE for a NaN/inf input or result, UVMS_E_SINGULAR if M(q) is singular. */
+UVMS_API int uvms_plant_dynamics(const uvms_plant_model *pm, const uvms_plant_state *x,
+                                 const double *tau_q, const double v_c_ned[3], double *zetadot,
+                                 double *thrust, char *msg, size_t msg_len);
+/* One RK4 step of dt with c_cmd (n_thr) and tau_q (m) held, as Plant.step. UVMS_E_STATE when
+ * |pitch| >= 89 deg at any stage (Plant.derivative's J_k); x is left unchanged on error. */
+UVMS_API int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt,
+                             const double *c_cmd, const double *tau_q, const double v_c_ned[3],
+                             char *msg, size_t msg_len);
+
+/* simulate.trim_commands: the ESC commands (n_thr) that hold weight, buoyancy and the current's
+ * drag at rest at (eta, q) (the plant's own bias, allocated on its own thrusters); the closed-loop
+ * runs start the plant's c_act there */
+UVMS_API int uvms_plant_trim(const uvms_plant_model *pm, const double eta[6], const double *q,
+                             const double v_c_ned[3], double *c_out, char *msg, size_t msg_len);
 
 /* ---------------------------------------------------------------- controller model (nominal.py) */
 typedef struct {
@@ -136,10 +181,10 @@ typedef struct {
     uvms_chain chain;
 } uvms_nominal;
 
-int uvms_nominal_init(const uvms_params *p, uvms_nominal *nm, char *msg, size_t msg_len);
-/* NominalModel.task; returns UVMS_E_STATE at |pitch| >= 89 deg */
-int uvms_nominal_task(const uvms_nominal *nm, const double *xi, const double *xidot, uvms_task *t,
-                      char *msg, size_t msg_len);
+UVMS_API int uvms_nominal_init(const uvms_params *p, uvms_nominal *nm, char *msg, size_t msg_len);
+/* NominalModel.task (the fast body_sum path); returns UVMS_E_STATE at |pitch| >= 89 deg */
+UVMS_API int uvms_nominal_task(const uvms_nominal *nm, const double *xi, const double *xidot,
+                               uvms_task *t, char *msg, size_t msg_len);
 
 /* ---------------------------------------------------------------- controllers (controllers.py) */
 typedef struct { /* Gains, per task axis (n = 6 + m values each) */
@@ -159,11 +204,12 @@ typedef struct {
     uvms_gains gains;
     double B[6][UVMS_MAX_THRUSTERS];
     double f_min, f_max;
+    double weights[UVMS_MAX_THRUSTERS]; /* allocator cost weights (Allocator.weights), init: 1 */
 } uvms_ctrl;
 
 typedef struct { /* everything that evolves: copying it saves the controller's state */
     int started;
-    int enabled[UVMS_MAX_THRUSTERS];
+    int enabled[UVMS_MAX_THRUSTERS]; /* 0 = failed thruster (Allocator.set_failed) */
     double int_e[UVMS_MAX_N], rho[UVMS_MAX_N], sigma[UVMS_MAX_N], K[UVMS_MAX_N];
     double pid_Kp[UVMS_MAX_N], pid_Ki[UVMS_MAX_N], pid_Kd[UVMS_MAX_N];
 } uvms_ctrl_state;
@@ -179,16 +225,93 @@ typedef struct {
 } uvms_ctrl_output;
 
 /* The defaults of uvms_fmu.controllers.Gains (scalars broadcast to n axes) */
-void uvms_gains_default(int n, uvms_gains *g);
-int uvms_ctrl_init(const uvms_params *nominal, const uvms_gains *g, int type, double h,
-                   uvms_ctrl *c, uvms_ctrl_state *s, char *msg, size_t msg_len);
-void uvms_ctrl_reset(const uvms_ctrl *c, uvms_ctrl_state *s);
-/* Controller.step: dt must be a multiple of h */
-int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input *in, double dt,
-                   uvms_ctrl_output *out, char *msg, size_t msg_len);
+UVMS_API void uvms_gains_default(int n, uvms_gains *g);
+/* Checks the nominal params, type, h > 0 and that the gains are finite; the allocator uses the
+ * nominal vehicle (B, thrust limits = the curve's end forces, weights 1). */
+UVMS_API int uvms_ctrl_init(const uvms_params *nominal, const uvms_gains *g, int type, double h,
+                            uvms_ctrl *c, uvms_ctrl_state *s, char *msg, size_t msg_len);
+/* Controller.reset, and every thruster enabled again: the state right after uvms_ctrl_init */
+UVMS_API void uvms_ctrl_reset(const uvms_ctrl *c, uvms_ctrl_state *s);
+/* Controller.step: dt must be a multiple of h (at most 10^6 internal steps per call). On error (UVMS_E_PARAM for dt, UVMS_E_NONFINITE,
+ * UVMS_E_STATE for |pitch| >= 89 deg, UVMS_E_SINGULAR) s is left unchanged. */
+UVMS_API int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input *in,
+                            double dt, uvms_ctrl_output *out, char *msg, size_t msg_len);
 
-/* ---------------------------------------------------------------- planner (planner.py)
- * uvms_planner_*: TrajectoryPlanner (quintic / sine segments) and EndEffectorPlanner (CLIK),
- * declared here by whoever ports planner.py, with the same structure as above. */
+/* ---------------------------------------------------------------- planner (planner.py) */
+enum { UVMS_SEG_HOLD = 0, UVMS_SEG_QUINTIC = 1, UVMS_SEG_SINE = 2 };
+
+typedef struct { /* planner.Segment; T = INFINITY allowed for sine and hold */
+    int axis, kind; /* kind: UVMS_SEG_* */
+    double t0, T, target, amplitude, omega, phase;
+} uvms_segment;
+
+typedef struct { /* TrajectoryPlanner: constant after init (the plan is analytic) */
+    int n, n_seg;
+    double xi0[UVMS_MAX_N];
+    uvms_segment seg[UVMS_MAX_SEGMENTS]; /* as given */
+    int order[UVMS_MAX_SEGMENTS];        /* indices of seg, stably sorted by t0 */
+    double start[UVMS_MAX_SEGMENTS];     /* start value of each quintic seg[k] */
+} uvms_traj_planner;
+
+/* TrajectoryPlanner(xi0 (n values), segments): UVMS_E_PARAM naming the segment on a bad axis or
+ * kind, T <= 0, an infinite quintic or overlapping quintics on one axis */
+UVMS_API int uvms_planner_traj_init(int n, const double *xi0, int n_seg, const uvms_segment *seg,
+                                    uvms_traj_planner *tp, char *msg, size_t msg_len);
+/* TrajectoryPlanner.reference(t): xi_d, xidot_d, xiddot_d (n each) */
+UVMS_API int uvms_planner_traj_reference(const uvms_traj_planner *tp, double t, double *xi_d,
+                                         double *xidot_d, double *xiddot_d, char *msg,
+                                         size_t msg_len);
+
+typedef struct { /* EndEffectorPlanner's keyword arguments */
+    double near_radius, band, K_clik, damping;
+    double arm_weight_far, arm_weight_near, vehicle_weight_far, vehicle_weight_near;
+    double limit_margin, limit_gain;
+} uvms_ee_options;
+
+typedef struct { /* EndEffectorPlanner: constant after init */
+    int m;
+    uvms_chain chain;
+    uvms_ee_options opt;
+    double xi0[UVMS_MAX_N], goal[3], t0, T;
+    double lower[UVMS_MAX_JOINTS], upper[UVMS_MAX_JOINTS], vmax[UVMS_MAX_JOINTS];
+    double p0[3], attitude0[3];
+} uvms_ee_planner;
+
+typedef struct { /* EndEffectorPlanner.reset(): everything the planner keeps */
+    int started;
+    double t_last; /* -HUGE_VAL before the first step */
+    double xi_d[UVMS_MAX_N], xidot_prev[UVMS_MAX_N];
+    double alpha, distance, task_error[6]; /* diagnostics of the last step */
+} uvms_ee_state;
+
+/* The defaults of EndEffectorPlanner's keyword arguments */
+UVMS_API void uvms_ee_options_default(uvms_ee_options *o);
+/* EndEffectorPlanner(params, xi0 (6 + m), goal_ned, t0, T, **opt); opt NULL = defaults. Checks p,
+ * the options' signs and that xi0's joints are within their limits; then uvms_planner_ee_reset. */
+UVMS_API int uvms_planner_ee_init(const uvms_params *p, const double *xi0, const double goal_ned[3],
+                                  double t0, double T, const uvms_ee_options *opt,
+                                  uvms_ee_planner *pl, uvms_ee_state *s, char *msg, size_t msg_len);
+UVMS_API void uvms_planner_ee_reset(const uvms_ee_planner *pl, uvms_ee_state *s);
+/* EndEffectorPlanner.step(t, h): the reference at t (6 + m values each), then xi_d += h xidot.
+ * Call in time order; UVMS_E_PARAM for h <= 0 or t before the previous call, UVMS_E_STATE at
+ * |pitch(xi_d)| >= 89 deg; s is left unchanged on error. */
+UVMS_API int uvms_planner_ee_step(const uvms_ee_planner *pl, uvms_ee_state *s, double t, double h,
+                                  double *xi_d, double *xidot_d, double *xiddot_d, char *msg,
+                                  size_t msg_len);
+
+/* ---------------------------------------------------------------- current (currents.py)
+ * The pure step of the bounded Gauss-Markov current. The standard-normal draws are an input: the
+ * FMU uses its own seeded generator, which is NOT bit-compatible with numpy's PCG64 stream, so a C
+ * run reproduces a numpy run's current only when given the same draws. */
+/* sqrt(q (1 - exp(-2 mu h)) / (2 mu)), sqrt(q h) for mu = 0 */
+UVMS_API double uvms_gauss_markov_std(double mu, double q, double h);
+/* out[i] = clip(mean + exp(-mu h) (x - mean) + std(mu, q, h) noise, lower, upper), i < n;
+ * UVMS_E_NONFINITE for a non-finite input, UVMS_E_PARAM for h <= 0 */
+UVMS_API int uvms_gauss_markov_step(int n, const double *x, const double *mean, const double *mu,
+                                    const double *q, const double *lower, const double *upper,
+                                    double h, const double *noise, double *out, char *msg,
+                                    size_t msg_len);
+/* Vc [cos a cos b, sin b, sin a cos b] (m/s, NED) */
+UVMS_API void uvms_current_ned(double Vc, double alpha, double beta, double v[3]);
 
 #endif

@@ -1,0 +1,262 @@
+/*
+ * controllers.c - port of uvms_fmu/controllers.py: the paper's law with its disturbance observer
+ * (dob), the ablation without observer, sliding-mode control (smc, smc_bl) and task-space PID,
+ * with the allocator (failed thrusters = the state's enabled flags) and joint-torque clipping.
+ *
+ *   e = xi_d - xi (angles wrapped), edot = xidot_d - xidot, U = edot + C1 e + C2 int(e)
+ *   tau = M (xiddot_d + C1 edot + C2 e + Kp U + sigma s(U)) + f - d_hat,  s(U) = sat(U / phi)
+ *   d_hat = rho + K xidot,  rhodot = -K M^-1 (tau_applied + d_hat - f) - gamma M^-1 U
+ */
+#include <math.h>
+#include <string.h>
+
+#include "uvms_internal.h"
+
+void uvms_gains_default(int n, uvms_gains *g)
+{
+    memset(g, 0, sizeof *g);
+    if (n > UVMS_MAX_N) n = UVMS_MAX_N;
+    for (int i = 0; i < n; i++) {
+        g->C1[i] = 1.0;
+        g->C2[i] = 0.25;
+        g->Kp[i] = 1.0;
+        g->sigma[i] = 0.02;
+        g->phi[i] = 0.05;
+        g->K_bw[i] = 4.0;
+        g->int_limit[i] = 1.0;
+        g->gamma[i] = 0.5;
+        g->lam[i] = 0.1;
+        g->sigma_min[i] = 0.0;
+        g->sigma_max[i] = 1.0;
+        g->smc_lambda[i] = 1.0;
+        g->smc_Ks[i] = 0.3;
+        g->smc_phi[i] = 0.0;
+        g->pid_wn[i] = 1.0;
+    }
+    g->obs_cross = 1e-3;
+    g->adaptive = 0;
+}
+
+static int check_gains(const uvms_gains *g, int n, char *msg, size_t msg_len)
+{
+    int rc;
+#define GF(field)                                                                       \
+    if ((rc = uvms_check_finite("gains." #field, g->field, n, msg, msg_len))) return rc
+    GF(C1); GF(C2); GF(Kp); GF(sigma); GF(phi); GF(K_bw); GF(int_limit); GF(gamma); GF(lam);
+    GF(sigma_min); GF(sigma_max); GF(smc_lambda); GF(smc_Ks); GF(smc_phi); GF(pid_wn);
+#undef GF
+    return uvms_check_finite("gains.obs_cross", &g->obs_cross, 1, msg, msg_len);
+}
+
+void uvms_ctrl_reset(const uvms_ctrl *c, uvms_ctrl_state *s)
+{
+    memset(s, 0, sizeof *s);
+    s->started = 0;
+    for (int i = 0; i < UVMS_MAX_THRUSTERS; i++) s->enabled[i] = 1;
+    for (int i = 0; i < UVMS_MAX_N; i++) s->sigma[i] = c->gains.sigma[i];
+}
+
+int uvms_ctrl_init(const uvms_params *nominal, const uvms_gains *g, int type, double h, uvms_ctrl *c,
+                   uvms_ctrl_state *s, char *msg, size_t msg_len)
+{
+    int rc;
+    if (type < UVMS_CTRL_DOB || type > UVMS_CTRL_PID)
+        return uvms_fail(UVMS_E_PARAM, msg, msg_len,
+                         "controller type = %d: must be one of 0 (dob), 1 (no_observer), 2 (smc), "
+                         "3 (smc_bl), 4 (pid)", type);
+    if (!(h > 0.0) || !isfinite(h))
+        return uvms_fail(UVMS_E_PARAM, msg, msg_len, "internal step h = %g: must be finite and > 0", h);
+    memset(c, 0, sizeof *c);
+    if ((rc = uvms_nominal_init(nominal, &c->nominal, msg, msg_len))) return rc;
+    if ((rc = check_gains(g, 6 + nominal->m, msg, msg_len))) return rc;
+    c->type = type;
+    c->h = h;
+    c->gains = *g;
+    uvms_allocation_matrix(nominal, c->B);
+    c->f_min = nominal->curve_force[0];
+    c->f_max = nominal->curve_force[nominal->n_curve - 1];
+    for (int i = 0; i < UVMS_MAX_THRUSTERS; i++) c->weights[i] = 1.0;
+    uvms_ctrl_reset(c, s);
+    uvms_msg_ok(msg, msg_len);
+    return UVMS_OK;
+}
+
+static double sign_(double x) { return (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : x); }
+
+/* controllers.sat: sat(x / phi) for phi > 0, sign(x) for phi = 0 */
+static double sat(double x, double phi) { return (phi > 0.0) ? uvms_clip(x / phi, -1.0, 1.0) : sign_(x); }
+
+int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input *in, double dt,
+                   uvms_ctrl_output *out, char *msg, size_t msg_len)
+{
+    const uvms_params *p = &c->nominal.p;
+    const uvms_gains *g = &c->gains;
+    int rc, m = p->m, n = 6 + m, nt = p->n_thr;
+    uvms_msg_ok(msg, msg_len);
+    if ((rc = uvms_check_finite("dt", &dt, 1, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("xi_d", in->xi_d, n, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("xidot_d", in->xidot_d, n, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("xiddot_d", in->xiddot_d, n, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("eta", in->eta, 6, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("nu", in->nu, 6, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("q", in->q, m, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("qdot", in->qdot, m, msg, msg_len))) return rc;
+    double r = nearbyint(dt / c->h); /* Python's round(): half to even in the default mode */
+    if (!(r >= 1.0) || r > 1e6 || fabs(r * c->h - dt) > 1e-9 * fmax(dt, 1.0))
+        return uvms_fail(UVMS_E_PARAM, msg, msg_len,
+                         "communication step dt = %g s: must be a multiple (1 to 10^6 times) of the internal "
+                         "step h = %g s",
+                         dt, c->h);
+    long n_sub = (long)r;
+    if ((rc = uvms_check_pitch(in->eta[4], msg, msg_len))) return rc;
+
+    double xi[UVMS_MAX_N], zeta[UVMS_MAX_N], xidot[UVMS_MAX_N];
+    double J[UVMS_MAX_N][UVMS_MAX_N];
+    uvms_task task;
+    for (int k = 0; k < 6; k++) {
+        xi[k] = in->eta[k];
+        zeta[k] = in->nu[k];
+    }
+    for (int j = 0; j < m; j++) {
+        xi[6 + j] = in->q[j];
+        zeta[6 + j] = in->qdot[j];
+    }
+    uvms_J_k(in->eta, m, J);
+    for (int i = 0; i < n; i++) {
+        double sum = 0.0;
+        for (int k = 0; k < n; k++) sum += J[i][k] * zeta[k];
+        xidot[i] = sum;
+    }
+    if ((rc = uvms_nominal_task(&c->nominal, xi, xidot, &task, msg, msg_len))) return rc;
+
+    uvms_ctrl_state st = *s;
+    if (!st.started) { /* Controller._first */
+        for (int i = 0; i < n; i++) {
+            double Md = task.M[i][i], wn = g->pid_wn[i];
+            st.K[i] = g->K_bw[i] * Md;
+            st.rho[i] = -st.K[i] * xidot[i];
+            st.pid_Kp[i] = 3.0 * (wn * wn) * Md;
+            st.pid_Ki[i] = pow(wn, 3.0) * Md;
+            st.pid_Kd[i] = 3.0 * wn * Md;
+        }
+        st.started = 1;
+    }
+    double e[UVMS_MAX_N], edot[UVMS_MAX_N], tau[UVMS_MAX_N], U[UVMS_MAX_N], d_hat[UVMS_MAX_N];
+    double v[UVMS_MAX_N];
+    for (int i = 0; i < n; i++) {
+        e[i] = in->xi_d[i] - xi[i];
+        edot[i] = in->xidot_d[i] - xidot[i];
+        d_hat[i] = 0.0;
+    }
+    for (int i = 3; i < 6; i++) e[i] = uvms_wrap_angle(e[i]);
+    int observer = (c->type == UVMS_CTRL_DOB);
+    switch (c->type) {
+    case UVMS_CTRL_DOB:
+    case UVMS_CTRL_NO_OBSERVER:
+        for (int i = 0; i < n; i++) {
+            if (observer) d_hat[i] = st.rho[i] + st.K[i] * xidot[i];
+            U[i] = edot[i] + g->C1[i] * e[i] + g->C2[i] * st.int_e[i];
+            v[i] = in->xiddot_d[i] + g->C1[i] * edot[i] + g->C2[i] * e[i] + g->Kp[i] * U[i] +
+                   st.sigma[i] * sat(U[i], g->phi[i]);
+        }
+        for (int i = 0; i < n; i++) {
+            double sum = 0.0;
+            for (int k = 0; k < n; k++) sum += task.M[i][k] * v[k];
+            tau[i] = sum + task.f[i] - d_hat[i];
+        }
+        break;
+    case UVMS_CTRL_SMC:
+    case UVMS_CTRL_SMC_BL:
+        for (int i = 0; i < n; i++) {
+            double phi = (c->type == UVMS_CTRL_SMC) ? g->smc_phi[i] : g->phi[i];
+            U[i] = edot[i] + g->smc_lambda[i] * e[i];
+            v[i] = in->xiddot_d[i] + g->smc_lambda[i] * edot[i] + g->smc_Ks[i] * sat(U[i], phi);
+        }
+        for (int i = 0; i < n; i++) {
+            double sum = 0.0;
+            for (int k = 0; k < n; k++) sum += task.M[i][k] * v[k];
+            tau[i] = sum + task.f[i];
+        }
+        break;
+    default: /* UVMS_CTRL_PID */
+        for (int i = 0; i < n; i++) {
+            tau[i] = st.pid_Kp[i] * e[i] + st.pid_Ki[i] * st.int_e[i] + st.pid_Kd[i] * edot[i] + task.G[i];
+            U[i] = edot[i] + e[i];
+        }
+        break;
+    }
+    /* body wrench, joint torques, allocation */
+    double tau_b[UVMS_MAX_N], tau_ba[UVMS_MAX_N], tau_app[UVMS_MAX_N];
+    double thrust[UVMS_MAX_THRUSTERS], esc[UVMS_MAX_THRUSTERS];
+    for (int i = 0; i < n; i++) {
+        double sum = 0.0;
+        for (int k = 0; k < n; k++) sum += task.J[k][i] * tau[k];
+        tau_b[i] = sum;
+    }
+    for (int j = 0; j < m; j++) {
+        double eff = p->joint[j].effort;
+        tau_ba[6 + j] = uvms_clip(tau_b[6 + j], -eff, eff);
+    }
+    uvms_allocate(UVMS_CT(c->B), nt, tau_b, c->f_min, c->f_max, st.enabled, c->weights, thrust);
+    for (int i = 0; i < nt; i++) esc[i] = uvms_command_from_force(p, thrust[i]);
+    for (int r6 = 0; r6 < 6; r6++) {
+        double sum = 0.0;
+        for (int i = 0; i < nt; i++) sum += c->B[r6][i] * thrust[i];
+        tau_ba[r6] = sum;
+    }
+    for (int i = 0; i < n; i++) {
+        double sum = 0.0;
+        for (int k = 0; k < n; k++) sum += task.J_inv[k][i] * tau_ba[k];
+        tau_app[i] = sum;
+    }
+    /* internal steps */
+    double LU[UVMS_MAX_N][UVMS_MAX_N];
+    int piv[UVMS_MAX_N];
+    if (observer) {
+        memcpy(LU, task.M, sizeof LU);
+        if (uvms_lu_factor(n, LU, piv))
+            return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "task-space mass matrix M: singular");
+    }
+    int dob_family = (c->type == UVMS_CTRL_DOB || c->type == UVMS_CTRL_NO_OBSERVER);
+    for (long k = 0; k < n_sub; k++) {
+        for (int i = 0; i < n; i++)
+            st.int_e[i] = uvms_clip(st.int_e[i] + c->h * e[i], -g->int_limit[i], g->int_limit[i]);
+        if (observer) {
+            double x1[UVMS_MAX_N], x2[UVMS_MAX_N];
+            for (int i = 0; i < n; i++) {
+                double dh = st.rho[i] + st.K[i] * xidot[i];
+                x1[i] = tau_app[i] + dh - task.f[i];
+                x2[i] = U[i];
+            }
+            uvms_lu_solve(n, LU, piv, x1);
+            uvms_lu_solve(n, LU, piv, x2);
+            for (int i = 0; i < n; i++)
+                st.rho[i] = st.rho[i] + c->h * (-st.K[i] * x1[i] - g->obs_cross * x2[i]);
+        }
+        if (dob_family && g->adaptive) {
+            for (int i = 0; i < n; i++) {
+                double rate = g->gamma[i] * fabs(U[i]) - g->lam[i] * (st.sigma[i] - g->sigma[i]);
+                st.sigma[i] = uvms_clip(st.sigma[i] + c->h * rate, g->sigma_min[i], g->sigma_max[i]);
+            }
+        }
+    }
+    /* outputs */
+    if ((rc = uvms_check_finite("controller output tau", tau, n, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("controller output thrust", thrust, nt, msg, msg_len))) return rc;
+    if ((rc = uvms_check_finite("controller state rho", st.rho, n, msg, msg_len))) return rc;
+    memset(out, 0, sizeof *out);
+    for (int i = 0; i < n; i++) {
+        out->tau[i] = tau[i];
+        out->tau_b[i] = tau_ba[i];
+        out->d_hat[i] = d_hat[i];
+        out->e[i] = e[i];
+        out->U[i] = U[i];
+    }
+    for (int i = 0; i < nt; i++) {
+        out->thrust[i] = thrust[i];
+        out->esc[i] = esc[i];
+    }
+    for (int j = 0; j < m; j++) out->tau_q[j] = tau_ba[6 + j];
+    *s = st;
+    return UVMS_OK;
+}

@@ -1,0 +1,212 @@
+/*
+ * linalg.c - small dense linear algebra of the core: 3-vector helpers, LU with partial pivoting
+ * (the mass-matrix and CLIK solves, numpy.linalg.solve = LAPACK dgesv), and the cyclic Jacobi
+ * eigenvalue method for the allocator's 6 x 6 symmetric pseudo-inverse (numpy.linalg.eigh).
+ */
+#include <math.h>
+
+#include "uvms_internal.h"
+
+void uvms_cross(const double a[3], const double b[3], double out[3])
+{
+    double x = a[1] * b[2] - a[2] * b[1];
+    double y = a[2] * b[0] - a[0] * b[2];
+    double z = a[0] * b[1] - a[1] * b[0];
+    out[0] = x;
+    out[1] = y;
+    out[2] = z;
+}
+
+double uvms_dot3(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+double uvms_norm3(const double a[3]) { return sqrt(uvms_dot3(a, a)); }
+
+void uvms_mat3_mul_(const double (*A)[3], const double (*B)[3], double (*C)[3])
+{
+    uvms_mat3 T;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            T[i][j] = A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) C[i][j] = T[i][j];
+}
+
+void uvms_mat3_mul_tn_(const double (*A)[3], const double (*B)[3], double (*C)[3])
+{
+    uvms_mat3 T;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            T[i][j] = A[0][i] * B[0][j] + A[1][i] * B[1][j] + A[2][i] * B[2][j];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) C[i][j] = T[i][j];
+}
+
+void uvms_mat3_vec_(const double (*A)[3], const double x[3], double y[3])
+{
+    double t[3];
+    for (int i = 0; i < 3; i++) t[i] = A[i][0] * x[0] + A[i][1] * x[1] + A[i][2] * x[2];
+    y[0] = t[0];
+    y[1] = t[1];
+    y[2] = t[2];
+}
+
+void uvms_mat3_tvec_(const double (*A)[3], const double x[3], double y[3])
+{
+    double t[3];
+    for (int i = 0; i < 3; i++) t[i] = A[0][i] * x[0] + A[1][i] * x[1] + A[2][i] * x[2];
+    y[0] = t[0];
+    y[1] = t[1];
+    y[2] = t[2];
+}
+
+void uvms_skew(const double v[3], uvms_mat3 S)
+{
+    S[0][0] = 0.0;
+    S[0][1] = -v[2];
+    S[0][2] = v[1];
+    S[1][0] = v[2];
+    S[1][1] = 0.0;
+    S[1][2] = -v[0];
+    S[2][0] = -v[1];
+    S[2][1] = v[0];
+    S[2][2] = 0.0;
+}
+
+/* ------------------------------------------------------------------ LU */
+int uvms_lu_factor(int n, double (*A)[UVMS_MAX_N], int *piv)
+{
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        double best = fabs(A[k][k]);
+        for (int i = k + 1; i < n; i++) {
+            double v = fabs(A[i][k]);
+            if (v > best) {
+                best = v;
+                p = i;
+            }
+        }
+        piv[k] = p;
+        if (!(best > 0.0)) return UVMS_E_SINGULAR; /* zero pivot (or NaN) */
+        if (p != k) {
+            for (int j = 0; j < n; j++) {
+                double t = A[k][j];
+                A[k][j] = A[p][j];
+                A[p][j] = t;
+            }
+        }
+        double inv = 1.0 / A[k][k];
+        for (int i = k + 1; i < n; i++) {
+            double l = A[i][k] * inv;
+            A[i][k] = l;
+            if (l != 0.0)
+                for (int j = k + 1; j < n; j++) A[i][j] -= l * A[k][j];
+        }
+    }
+    return UVMS_OK;
+}
+
+void uvms_lu_solve_(int n, const double (*LU)[UVMS_MAX_N], const int *piv, double *b)
+{
+    for (int k = 0; k < n; k++) {
+        int p = piv[k];
+        if (p != k) {
+            double t = b[k];
+            b[k] = b[p];
+            b[p] = t;
+        }
+    }
+    for (int i = 1; i < n; i++) {
+        double s = b[i];
+        for (int j = 0; j < i; j++) s -= LU[i][j] * b[j];
+        b[i] = s;
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = b[i];
+        for (int j = i + 1; j < n; j++) s -= LU[i][j] * b[j];
+        b[i] = s / LU[i][i];
+    }
+}
+
+/* ------------------------------------------------------------------ Jacobi */
+/* Cyclic Jacobi with the threshold strategy (Rutishauser): rotations annihilate a[p][q] row by
+ * row; in the first three sweeps only elements above a threshold are rotated; after the fourth an
+ * element negligible against both diagonal entries is set to zero. The sum of the rotations'
+ * diagonal updates is accumulated separately (b, z) to limit rounding. Converges quadratically;
+ * a 6 x 6 needs about 6-8 sweeps, the bound of 60 is never reached for finite input. */
+void uvms_jacobi_eig_(int n, const double (*A)[6], double *w, double (*V)[6])
+{
+    double a[6][6], b[6], z[6];
+    for (int i = 0; i < n; i++) {
+        for (int j = 0; j < n; j++) {
+            a[i][j] = A[i][j];
+            V[i][j] = (i == j) ? 1.0 : 0.0;
+        }
+        b[i] = w[i] = A[i][i];
+        z[i] = 0.0;
+    }
+    for (int sweep = 1; sweep <= 60; sweep++) {
+        double off = 0.0;
+        for (int p = 0; p < n - 1; p++)
+            for (int q = p + 1; q < n; q++) off += fabs(a[p][q]);
+        if (off == 0.0) return;
+        double thresh = (sweep < 4) ? 0.2 * off / (double)(n * n) : 0.0;
+        for (int p = 0; p < n - 1; p++) {
+            for (int q = p + 1; q < n; q++) {
+                double apq = a[p][q];
+                double g = 100.0 * fabs(apq);
+                if (sweep > 4 && fabs(w[p]) + g == fabs(w[p]) && fabs(w[q]) + g == fabs(w[q])) {
+                    a[p][q] = 0.0;
+                    continue;
+                }
+                if (!(fabs(apq) > thresh)) continue;
+                double hd = w[q] - w[p], t;
+                if (fabs(hd) + g == fabs(hd)) {
+                    t = apq / hd;
+                } else {
+                    double theta = 0.5 * hd / apq;
+                    t = 1.0 / (fabs(theta) + sqrt(1.0 + theta * theta));
+                    if (theta < 0.0) t = -t;
+                }
+                double c = 1.0 / sqrt(1.0 + t * t), s = t * c, tau = s / (1.0 + c);
+                double h = t * apq;
+                z[p] -= h;
+                z[q] += h;
+                w[p] -= h;
+                w[q] += h;
+                a[p][q] = 0.0;
+#define UVMS_ROT(M, i, j, k, l)                        \
+    do {                                               \
+        double g_ = M[i][j], h_ = M[k][l];             \
+        M[i][j] = g_ - s * (h_ + g_ * tau);            \
+        M[k][l] = h_ + s * (g_ - h_ * tau);            \
+    } while (0)
+                for (int j = 0; j < p; j++) UVMS_ROT(a, j, p, j, q);
+                for (int j = p + 1; j < q; j++) UVMS_ROT(a, p, j, j, q);
+                for (int j = q + 1; j < n; j++) UVMS_ROT(a, p, j, q, j);
+                for (int j = 0; j < n; j++) UVMS_ROT(V, j, p, j, q);
+#undef UVMS_ROT
+            }
+        }
+        for (int i = 0; i < n; i++) {
+            b[i] += z[i];
+            w[i] = b[i];
+            z[i] = 0.0;
+        }
+    }
+}
+
+void uvms_sym_pinv6_(const double (*A)[6], double (*P)[6])
+{
+    double w[6], V[6][6], inv_w[6];
+    uvms_jacobi_eig(6, A, w, V);
+    double w_max = 0.0;
+    for (int i = 0; i < 6; i++)
+        if (w[i] > w_max) w_max = w[i];
+    for (int i = 0; i < 6; i++) inv_w[i] = (w[i] > UVMS_PINV_RTOL * w_max) ? 1.0 / w[i] : 0.0;
+    for (int i = 0; i < 6; i++)
+        for (int j = 0; j < 6; j++) {
+            double s = 0.0;
+            for (int k = 0; k < 6; k++) s += V[i][k] * inv_w[k] * V[j][k];
+            P[i][j] = s;
+        }
+}

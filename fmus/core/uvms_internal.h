@@ -1,0 +1,130 @@
+/*
+ * uvms_internal.h - helpers shared by the core's translation units (not part of the API).
+ * Small dense linear algebra (linalg.c), kinematics (kinematics.c), rigid-body internals
+ * (rigidbody.c) and message formatting. Every function here is hidden (no UVMS_API).
+ */
+#ifndef UVMS_INTERNAL_H
+#define UVMS_INTERNAL_H
+
+#include "uvms_core.h"
+
+#define UVMS_PI 3.14159265358979323846
+/* |pitch| beyond which J_k is treated as singular: radians(89) as Python computes it */
+#define UVMS_PITCH_LIMIT (89.0 * (UVMS_PI / 180.0))
+/* thrusters.py PINV_RTOL and LIMIT_TOL */
+#define UVMS_PINV_RTOL 1e-10
+#define UVMS_LIMIT_TOL 1e-9
+
+typedef double uvms_mat3[3][3];
+
+/* ISO C before C2x does not convert double (*)[N] to const double (*)[N] implicitly (-Wpedantic),
+ * so functions with const matrix parameters are called through these casting macros. */
+#define UVMS_C3(x) ((const double (*)[3])(x))
+#define UVMS_C6(x) ((const double (*)[6])(x))
+#define UVMS_CN(x) ((const double (*)[UVMS_MAX_N])(x))
+#define UVMS_CT(x) ((const double (*)[UVMS_MAX_THRUSTERS])(x))
+
+/* ------------------------------------------------------------------ messages (params.c) */
+/* snprintf into msg (if not NULL); returns code so that `return uvms_fail(...)` reads well */
+int uvms_fail(int code, char *msg, size_t msg_len, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+void uvms_msg_ok(char *msg, size_t msg_len);
+/* UVMS_E_NONFINITE naming `name[i]` if one of x[0..n) is NaN or inf, else 0 */
+int uvms_check_finite(const char *name, const double *x, int n, char *msg, size_t msg_len);
+int uvms_check_pitch(double theta, char *msg, size_t msg_len);
+double uvms_clip(double x, double lo, double hi); /* np.clip: min(max(x, lo), hi) */
+
+/* ------------------------------------------------------------------ linalg.c */
+/* LU with partial pivoting in place (stride UVMS_MAX_N), as LAPACK dgetrf */
+int uvms_lu_factor(int n, double (*A)[UVMS_MAX_N], int *piv);
+void uvms_lu_solve_(int n, const double (*LU)[UVMS_MAX_N], const int *piv, double *b);
+#define uvms_lu_solve(n, LU, piv, b) uvms_lu_solve_((n), UVMS_CN(LU), (piv), (b))
+/* Eigen-decomposition of a symmetric n x n (n <= 6) matrix by cyclic Jacobi: A = V diag(w) V^T.
+ * Only the upper triangle of A is read. */
+void uvms_jacobi_eig_(int n, const double (*A)[6], double *w, double (*V)[6]);
+#define uvms_jacobi_eig(n, A, w, V) uvms_jacobi_eig_((n), UVMS_C6(A), (w), (V))
+/* pinv of a symmetric PSD matrix: eigenvalues <= PINV_RTOL * max(w_max, 0) dropped */
+void uvms_sym_pinv6_(const double (*A)[6], double (*P)[6]);
+#define uvms_sym_pinv6(A, P) uvms_sym_pinv6_(UVMS_C6(A), (P))
+
+void uvms_cross(const double a[3], const double b[3], double out[3]);
+double uvms_dot3(const double a[3], const double b[3]);
+double uvms_norm3(const double a[3]);
+void uvms_mat3_mul_(const double (*A)[3], const double (*B)[3], double (*C)[3]); /* C = A B */
+void uvms_mat3_mul_tn_(const double (*A)[3], const double (*B)[3], double (*C)[3]); /* A^T B */
+void uvms_mat3_vec_(const double (*A)[3], const double x[3], double y[3]);  /* y = A x */
+void uvms_mat3_tvec_(const double (*A)[3], const double x[3], double y[3]); /* y = A^T x */
+#define uvms_mat3_mul(A, B, C) uvms_mat3_mul_(UVMS_C3(A), UVMS_C3(B), (C))
+#define uvms_mat3_mul_tn(A, B, C) uvms_mat3_mul_tn_(UVMS_C3(A), UVMS_C3(B), (C))
+#define uvms_mat3_vec(A, x, y) uvms_mat3_vec_(UVMS_C3(A), (x), (y))
+#define uvms_mat3_tvec(A, x, y) uvms_mat3_tvec_(UVMS_C3(A), (x), (y))
+void uvms_skew(const double v[3], uvms_mat3 S);
+
+/* ------------------------------------------------------------------ kinematics.c */
+void uvms_rot_x(double a, uvms_mat3 R);
+void uvms_rot_y(double a, uvms_mat3 R);
+void uvms_rot_z(double a, uvms_mat3 R);
+void uvms_rot_rpy(const double rpy[3], uvms_mat3 R);
+void uvms_rot_axis(const double axis[3], double angle, uvms_mat3 R);
+void uvms_T_theta(double phi, double theta, uvms_mat3 T);
+void uvms_T_theta_inv(double phi, double theta, uvms_mat3 T);
+void uvms_T_theta_dot(double phi, double theta, double phidot, double thetadot, uvms_mat3 T);
+/* blockdiag(R_nb, T_Theta, I_m) etc. into n x n (stride UVMS_MAX_N); no pitch check here */
+void uvms_J_k(const double eta[6], int m, double (*J)[UVMS_MAX_N]);
+void uvms_J_k_inv(const double eta[6], int m, double (*J)[UVMS_MAX_N]);
+void uvms_J_k_dot(const double eta[6], const double *zeta, int m, double (*J)[UVMS_MAX_N]);
+double uvms_wrap_angle(double a); /* (a + pi) % (2 pi) - pi with numpy's float remainder */
+/* The attitude's trigonometry, computed once per state: R_nb = rot_rpy(Theta), T_Theta and its
+ * inverse, i.e. J_k = blockdiag(R, T, I_m) and J_k^-1 = blockdiag(R^T, Ti, I_m) (bitwise the values
+ * uvms_rot_rpy, uvms_T_theta, uvms_T_theta_inv give) */
+typedef struct {
+    double cphi, sphi, cth, sth, tth, cpsi, spsi;
+    uvms_mat3 R, T, Ti;
+} uvms_attitude;
+void uvms_attitude_of(const double eta[6], uvms_attitude *a);
+/* J_k_dot's blocks R S(omega) and T_Theta_dot (omega = nu[3:6]) */
+void uvms_attitude_dot(const uvms_attitude *a, const double omega[3], uvms_mat3 RS, uvms_mat3 Td);
+/* y = J_k x, J_k^-1 x, J_k^T x, J_k^-T x (6 + m values; y must not alias x) */
+void uvms_J_k_vec(const uvms_attitude *a, int m, const double *x, double *y);
+void uvms_J_k_inv_vec(const uvms_attitude *a, int m, const double *x, double *y);
+void uvms_J_k_tvec(const uvms_attitude *a, int m, const double *x, double *y);
+void uvms_J_k_inv_tvec(const uvms_attitude *a, int m, const double *x, double *y);
+
+/* ------------------------------------------------------------------ rigidbody.c */
+typedef struct {
+    uvms_mat3 R[UVMS_MAX_JOINTS]; /* link i's frame in its parent's frame */
+    double p[UVMS_MAX_JOINTS][3];
+} uvms_tf;
+
+typedef struct {
+    uvms_mat3 R[UVMS_MAX_JOINTS + 1]; /* body poses in the vehicle frame (body 0 = identity) */
+    double p[UVMS_MAX_JOINTS + 1][3];
+} uvms_poses;
+
+void uvms_joint_transforms(const uvms_chain *ch, const double *q, uvms_tf *tf);
+void uvms_body_poses(const uvms_chain *ch, const uvms_tf *tf, uvms_poses *ps);
+void uvms_ee_pose(const uvms_chain *ch, const uvms_poses *ps, uvms_mat3 R, double p[3]);
+/* d p_ee / d q (3 x m), column i in J[.][i] */
+void uvms_arm_jacobian(const uvms_chain *ch, const uvms_poses *ps, double J[3][UVMS_MAX_JOINTS]);
+/* spatial velocity of every body in its own frame */
+void uvms_velocities(const uvms_chain *ch, const uvms_tf *tf, const double nu[6], const double *qd,
+                     double (*vs)[6]);
+/* M (stride UVMS_MAX_N), tau: as uvms_crba / uvms_rnea with precomputed joint transforms */
+void uvms_crba_tf(const uvms_chain *ch, const uvms_tf *tf, double (*M)[UVMS_MAX_N]);
+void uvms_rnea_tf_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, const double *qd,
+                   const double *a0, const double *qdd, const double (*f_ext)[6], double *tau);
+#define uvms_rnea_tf(ch, tf, nu, qd, a0, qdd, f_ext, tau) \
+    uvms_rnea_tf_((ch), (tf), (nu), (qd), (a0), (qdd), UVMS_C6(f_ext), (tau))
+void uvms_hydrostatic_wrenches_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_poses *ps,
+                                double g, double rho, double (*w)[6]);
+#define uvms_hydrostatic_wrenches(ch, R_nb, ps, g, rho, w) \
+    uvms_hydrostatic_wrenches_((ch), UVMS_C3(R_nb), (ps), (g), (rho), (w))
+void uvms_cross_force(const double v[6], const double f[6], double out[6]);
+
+/* ------------------------------------------------------------------ thrusters.c */
+double uvms_interp(double x, const double *xp, const double *fp, int n); /* np.interp */
+
+#endif

@@ -1,0 +1,26 @@
+/*
+ * fmu_model.h - the hooks a model folder (fmus/<Model>/model.c) implements for the shared wrappers.
+ *
+ * Model code never prints, allocates or exits: it fills msg (naming the variable, the value and the
+ * rule) and returns a status. ModelData (generated) holds every FMI variable; ModelCore
+ * (fmus/<Model>/model_types.h) holds the core's structs built at initialisation and its evolving
+ * state. Both are pointer-free, so an FMU state is a copy of the two.
+ */
+#ifndef FMU_MODEL_H
+#define FMU_MODEL_H
+
+#include <stddef.h>
+
+#include "config.h"
+
+/* status values, the same numbers as fmi2Status / fmi3Status */
+typedef enum { FMU_OK = 0, FMU_WARNING = 1, FMU_DISCARD = 2, FMU_ERROR = 3, FMU_FATAL = 4 } FmuStatus;
+
+/* ExitInitializationMode, after the generic checks (finite parameters, table rules): validate the
+ * model-specific rules, build the core, compute the outputs at the start time d->time. */
+FmuStatus model_initialize(ModelData *d, ModelCore *c, char *msg, size_t msg_len);
+
+/* DoStep from d->time = t to t + dt (inputs already checked finite); outputs at t + dt. */
+FmuStatus model_step(ModelData *d, ModelCore *c, double t, double dt, char *msg, size_t msg_len);
+
+#endif
