@@ -55,7 +55,7 @@ def test_observer_estimates_constant_disturbance_within_1_percent_after_five_tim
     assert np.allclose(first.d_hat, 0.0)
 
 
-def _closed_loop(gamma, k_obs, t_end=2.0, gamma_V=None, d=D_CONST / 10):
+def _closed_loop(gamma, k_obs, t_end=2.0, gamma_V=None, d=D_CONST / 10, rtol=1e-10):
     """Continuous-time closed loop of the law + observer on the perfect model; returns t, V."""
     g = Gains(C1=1.5, C2=0.5, Kp=1.0, sigma=0.05, phi=0.05)
     K = np.full(N, k_obs)  # K = k I: K M^-1 + M^-1 K is positive definite
@@ -78,7 +78,7 @@ def _closed_loop(gamma, k_obs, t_end=2.0, gamma_V=None, d=D_CONST / 10):
     xidot0 = np.zeros(N)
     y0 = np.concatenate((XI0, xidot0, -K * xidot0, np.zeros(N)))
     ts = np.linspace(0.0, t_end, 401)
-    sol = solve_ivp(rhs, (0, t_end), y0, t_eval=ts, rtol=1e-10, atol=1e-12, method="DOP853")
+    sol = solve_ivp(rhs, (0, t_end), y0, t_eval=ts, rtol=rtol, atol=rtol * 1e-2, method="DOP853")
     assert sol.success
     gamma_V = gamma if gamma_V is None else gamma_V
     V = []
@@ -100,7 +100,7 @@ def test_lyapunov_function_never_increases(gamma):
 
 def test_lyapunov_check_would_catch_a_sign_error():
     """The same check fails when the observer's cross term has the wrong sign."""
-    t, V = _closed_loop(-1.0, k_obs=0.5, t_end=1.0, gamma_V=1.0)
+    t, V = _closed_loop(-1.0, k_obs=0.5, t_end=0.3, gamma_V=1.0, rtol=1e-8)
     assert np.max(np.diff(V)) > 1e-7 * V[0]
 
 

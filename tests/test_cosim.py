@@ -1,0 +1,153 @@
+"""A whole scenario co-simulated on the native FMUs (uvms_fmu.cosim: fmpy master, planner -> controller
+-> plant -> controller) equals the numpy reference run (uvms_fmu.simulate.run) of the same scenario:
+every logged signal of the RunResult, to 1e-6 (they agree to about 1e-12 in practice).
+
+Two changes to the shipped scenarios, applied to both runs:
+- the current's noise is off (q = 0, so the current stays at its mean): the plant FMU draws its
+  noise from xoshiro256**, the reference from numpy's PCG64;
+- the vehicle starts slightly off its reference (eta0 + [-0.1, 0.05, 0.05, 0.02, -0.01, -0.05]): at
+  rest on the reference the allocated horizontal thruster forces are round-off around 0 N
+  (+-4e-16 N, different in C and numpy), where command_from_force jumps between the deadband
+  edges (+-0.07), so the two runs would differ by the sign of a 1e-16 N force from the first step
+  on (measured: esc differs by 0.14 at t = 0, the poses by 1e-3 after 0.4 s). Off the reference
+  the forces are far from 0 at the start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from uvms_fmu import cosim, simulate
+from uvms_fmu.cli import main
+from uvms_fmu.errors import UVMSError
+from uvms_fmu.fmu.testing import build_once
+from uvms_fmu.results import RunResult
+from uvms_fmu.scenario import load_scenario
+
+OFFSET = np.array([-0.1, 0.05, 0.05, 0.02, -0.01, -0.05])
+FIELDS = ("xi", "xi_d", "xidot", "xidot_d", "e", "thrust", "esc", "tau_q", "d_hat", "d_true", "ee", "ee_d")
+TOL = 1e-6
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.getbasetemp() / "fmus"
+    build_once(out)
+    return out
+
+
+def comparable(name: str, **changes):
+    sc = load_scenario(name)
+    cur = replace(sc.current, q=(0.0, 0.0, 0.0)) if sc.current is not None else None
+    return replace(sc, current=cur, eta0=sc.eta0 + OFFSET, **changes)
+
+
+_NUMPY: dict = {}
+
+
+def reference(sc, controller: str, duration: float) -> RunResult:
+    key = (sc.name, controller, duration, sc.events)
+    if key not in _NUMPY:
+        _NUMPY[key] = simulate.run(sc, controller, duration=duration)
+    return _NUMPY[key]
+
+
+def assert_same(a: RunResult, b: RunResult) -> None:
+    assert a.t.shape == b.t.shape
+    np.testing.assert_allclose(a.t, b.t, rtol=0, atol=1e-12)
+    assert (a.axis_names, a.thruster_names, a.dt) == (b.axis_names, b.thruster_names, b.dt)
+    for f in FIELDS:
+        x, y = getattr(a, f), getattr(b, f)
+        assert np.array_equal(np.isnan(x), np.isnan(y)), f
+        scale = max(1.0, float(np.nanmax(np.abs(x)))) if np.isfinite(x).any() else 1.0
+        err = float(np.nanmax(np.abs(x - y))) if np.isfinite(x).any() else 0.0
+        assert err <= TOL * scale, f"{f}: max |numpy - fmu| = {err:.3g}"
+
+
+@pytest.mark.parametrize("name,version", [("exp1_heading", 2), ("exp1_heading", 3), ("exp2_end_effector", 2)])
+def test_scenario_on_fmus_equals_numpy_reference(fmu_dir, name, version):
+    sc = comparable(name)
+    gains = sc.make_gains()
+    want = reference(sc, "dob", 3.0)
+    got = cosim.run(sc, "dob", gains=gains, duration=3.0, fmi=version, fmu_dir=fmu_dir, build_missing=False)
+    assert got.meta["backend"] == "fmu" and got.meta["fmi"] == version
+    assert len(got.t) == 300
+    assert_same(want, got)
+    # the run did something: the heading / the end effector moved (the reference is not trivial)
+    if name == "exp1_heading":
+        assert got.xi_d[-1, 9] != got.xi_d[0, 9]  # the wrist's sine
+    else:
+        assert np.all(np.isfinite(got.ee_d))
+
+
+@pytest.mark.slow
+def test_ten_seconds_of_exp1_heading_with_smc_equals_numpy(fmu_dir):
+    """Ten seconds (the heading's quintic from 2 s on, the wrist's sine), another control law."""
+    sc = comparable("exp1_heading")
+    want = reference(sc, "smc", 10.0)
+    got = cosim.run(sc, "smc", duration=10.0, fmi=2, fmu_dir=fmu_dir, build_missing=False)
+    assert_same(want, got)
+    assert got.xi[-1, 5] > 0.5  # the heading went a good part of the way to 90 deg
+
+
+def test_thruster_failure_and_its_detection_match_numpy(fmu_dir):
+    """thruster_failed (plant) at the failure, thruster_enabled = false (controller) after the
+    detection delay, as simulate.run's esc masking and Allocator.set_failed."""
+    sc0 = load_scenario("thruster_failure")
+    ev = replace(sc0.events[0], t=0.5, detect_delay=0.2)
+    sc = comparable("thruster_failure", events=(ev,),
+                    segments=tuple(replace(s, t0=0.8, T=1.0) for s in sc0.segments))
+    want = reference(sc, "dob", 1.5)
+    got = cosim.run(sc, "dob", duration=1.5, fmi=3, fmu_dir=fmu_dir, build_missing=False)
+    assert_same(want, got)
+    i = ev.thruster
+    k_fail, k_detect = 50, 70
+    assert np.all(got.esc[k_fail:, i] == 0.0) and np.any(got.esc[:k_fail, i] != 0.0)
+    assert np.all(got.thrust[k_detect:, i] == 0.0) and np.any(got.thrust[k_fail:k_detect, i] != 0.0)
+    assert got.meta["failed_thrusters"] == [got.thruster_names[i]]
+
+
+def test_d_true_can_be_skipped(fmu_dir):
+    sc = comparable("exp1_heading")
+    got = cosim.run(sc, "pid", duration=0.2, fmi=2, fmu_dir=fmu_dir, truth=False, build_missing=False)
+    assert np.all(np.isnan(got.d_true)) and np.all(np.isfinite(got.xi))
+    assert got.meta["timing"]["steps"] == 20
+
+
+def test_payload_event_is_refused_naming_the_event(fmu_dir):
+    sc = load_scenario("payload_pickup")
+    with pytest.raises(UVMSError, match=r"event 'payload' \(t = 10 s, mass = 0.5 kg\).*payload_mass"):
+        cosim.run(sc, "dob", duration=1.0, fmu_dir=fmu_dir)
+
+
+def test_fmus_of_other_presets_are_refused(fmu_dir, tmp_path):
+    """The FMUs' interface is checked against the scenario's tables (same variables at the same
+    value references); missing FMUs without build_missing name the build command."""
+    sc = comparable("exp1_heading")
+    with pytest.raises(UVMSError, match="uvms build --fmi 2"):
+        cosim.run(sc, "dob", duration=0.1, fmu_dir=tmp_path / "none", build_missing=False)
+    from fmpy import read_model_description
+
+    from uvms_fmu.fmu.variables import planner_table
+    from uvms_fmu.preset import load_uvms
+
+    md = read_model_description(str(cosim.fmu_paths(2, fmu_dir)["UVMSPlant"]))
+    with pytest.raises(UVMSError, match="no variable"):
+        cosim.check_interface(md, planner_table(load_uvms()))
+
+
+def test_cli_cosim_and_compare_backend(fmu_dir, tmp_path, capsys):
+    out = tmp_path / "cosim"
+    rc = main(["cosim", "exp1_heading", "--controller", "dob", "--duration", "0.3", "--fmi", "3",
+               "--fmus", str(fmu_dir), "--out", str(out)])
+    assert rc == 0
+    r = RunResult.from_csv(out / "exp1_heading_dob.csv")
+    assert len(r.t) == 30 and r.meta["backend"] == "fmu"
+    assert "FMI 3 FMUs" in capsys.readouterr().out
+    rc = main(["compare", "payload_pickup", "--controllers", "dob", "--backend", "fmu", "--fmus", str(fmu_dir),
+               "--duration", "0.1", "--out", str(tmp_path / "p")])
+    assert rc == 2
+    assert "event 'payload'" in capsys.readouterr().err
