@@ -8,18 +8,20 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test]'
 	touch $(STAMP)
 
 demo: $(STAMP)
+	$(BIN)/uvms build --out build/fmus
 	$(BIN)/uvms demo --out reports/demo
 
+# UVMS_VALGRIND=1: the 10,000 instantiate/free cycles of the FMUs under valgrind run too
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	UVMS_VALGRIND=1 $(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_numpy_reference.py
+	$(BIN)/python benchmarks/bench_cosim.py
 
 clean:
 	rm -rf $(VENV) reports results build
