@@ -2,7 +2,7 @@
  * bench_core.c - times the C core's controller step (and the plant's RK4 step) in a closed loop.
  * Not part of the core library (it has a main() and prints).
  *
- *   bench_core PARAMS.bin [N_STEPS]
+ *   bench_core PARAMS.bin [N_STEPS [WARMUP]]
  *
  * PARAMS.bin is written by uvms_fmu.cparams.dump_params(path, params, gains, controller, h):
  *   char magic[8] = "UVMSDMP1"; uint32 sizeof(uvms_params); uint32 sizeof(uvms_gains);
@@ -10,7 +10,13 @@
  * The loop: the plant (same parameters) starts at rest at the arm's home pose, trimmed
  * (uvms_plant_trim) against a 0.1 m/s current; the reference is a
  * constant offset of the pose (+[0.5, -0.3, 0.2] m, +0.3 rad heading, +0.1 rad on every joint);
- * every step runs one controller step (dt = h) and one plant step of dt. Prints ns/step for both.
+ * every step runs one controller step (dt = h) and one plant step of dt. Each call is timed on its
+ * own (CLOCK_MONOTONIC; the cost of one clock read pair, printed as "clock overhead", is included);
+ * after WARMUP untimed steps (default 100) prints per call the median, min, mean and p90 in ns, and
+ * the median and min of the mean over batches of 100 consecutive calls:
+ *   uvms_ctrl_step:  <median> ns/step (median), min <min>, mean <mean>, p90 <p90>; batches of 100: median <m>, min <m>
+ *   uvms_plant_step: (the same)
+ * (benchmarks/bench_c_core.py parses these lines.)
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdint.h>
@@ -26,6 +32,42 @@ static double now_ns(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static double median_sorted(const double *t, long n) { return (n % 2) ? t[n / 2] : 0.5 * (t[n / 2 - 1] + t[n / 2]); }
+
+#define BATCH 100 /* steps per batch of the batch statistics */
+
+/* prints the per-call median, min, mean and p90 of t[0..n) (sorted in place), and the median and
+ * min of the means of consecutive batches of BATCH calls (like a timer around a loop of calls) */
+static void report(const char *name, double *t, long n)
+{
+    double sum = 0.0, bmed = 0.0, bmin = 0.0;
+    long nb = n / BATCH;
+    double *bm = (nb > 0) ? malloc((size_t)nb * sizeof *bm) : NULL;
+    for (long i = 0; i < n; i++) sum += t[i];
+    if (bm) {
+        for (long b = 0; b < nb; b++) {
+            double s = 0.0;
+            for (long i = 0; i < BATCH; i++) s += t[b * BATCH + i];
+            bm[b] = s / BATCH;
+        }
+        qsort(bm, (size_t)nb, sizeof *bm, cmp_double);
+        bmed = median_sorted(bm, nb);
+        bmin = bm[0];
+        free(bm);
+    }
+    qsort(t, (size_t)n, sizeof *t, cmp_double);
+    printf("%-16s %.0f ns/step (median), min %.0f, mean %.0f, p90 %.0f", name, median_sorted(t, n), t[0],
+           sum / (double)n, t[(long)(0.9 * (double)(n - 1))]);
+    if (nb > 0) printf("; batches of %d: median %.0f, min %.0f", BATCH, bmed, bmin);
+    printf("\n");
 }
 
 static int read_exact(FILE *fh, void *dst, size_t size)
@@ -52,7 +94,9 @@ int main(int argc, char **argv)
         return 2;
     }
     long n_steps = (argc > 2) ? strtol(argv[2], NULL, 10) : 10000;
+    long warmup = (argc > 3) ? strtol(argv[3], NULL, 10) : 100;
     if (n_steps < 1) n_steps = 1;
+    if (warmup < 0) warmup = 0;
     FILE *fh = fopen(argv[1], "rb");
     if (!fh) {
         fprintf(stderr, "bench_core: cannot open %s\n", argv[1]);
@@ -92,8 +136,12 @@ int main(int argc, char **argv)
     const double offset[6] = {0.5, -0.3, 0.2, 0.0, 0.0, 0.3};
     for (int i = 0; i < 6; i++) in.xi_d[i] = x.eta[i] + offset[i];
     for (int j = 0; j < m; j++) in.xi_d[6 + j] = x.q[j] + 0.1;
-    double t_ctrl = 0.0, t_plant = 0.0;
-    for (long k = 0; k < n_steps; k++) {
+    double *t_ctrl = malloc((size_t)n_steps * sizeof *t_ctrl), *t_plant = malloc((size_t)n_steps * sizeof *t_plant);
+    if (!t_ctrl || !t_plant) {
+        fprintf(stderr, "bench_core: out of memory\n");
+        return 1;
+    }
+    for (long k = -warmup; k < n_steps; k++) {
         memcpy(in.eta, x.eta, sizeof x.eta);
         memcpy(in.nu, x.nu, sizeof x.nu);
         memcpy(in.q, x.q, sizeof x.q);
@@ -111,14 +159,24 @@ int main(int argc, char **argv)
             fprintf(stderr, "bench_core: plant step %ld failed (%d): %s\n", k, rc, msg);
             return 1;
         }
-        t_ctrl += t1 - t0;
-        t_plant += t2 - t1;
+        if (k >= 0) {
+            t_ctrl[k] = t1 - t0;
+            t_plant[k] = t2 - t1;
+        }
     }
     double err = 0.0;
     for (int i = 0; i < n; i++) err += out.e[i] * out.e[i];
+    double t_clock = 1e300;
+    for (int i = 0; i < 1000; i++) {
+        double a = now_ns(), b = now_ns();
+        if (b - a < t_clock) t_clock = b - a;
+    }
     printf("controller type %d, m = %d, n_thr = %d, h = %g s, %ld steps\n", (int)type, m, p.n_thr, h, n_steps);
-    printf("uvms_ctrl_step:  %.0f ns/step\n", t_ctrl / (double)n_steps);
-    printf("uvms_plant_step: %.0f ns/step\n", t_plant / (double)n_steps);
+    report("uvms_ctrl_step:", t_ctrl, n_steps);
+    report("uvms_plant_step:", t_plant, n_steps);
+    printf("clock overhead %.0f ns (min of a clock read pair, included above)\n", t_clock);
     printf("final |e|^2 = %.6g\n", err);
+    free(t_ctrl);
+    free(t_plant);
     return 0;
 }

@@ -86,6 +86,51 @@ static double sign_(double x) { return (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : x);
 /* controllers.sat: sat(x / phi) for phi > 0, sign(x) for phi = 0 */
 static double sat(double x, double phi) { return (phi > 0.0) ? uvms_clip(x / phi, -1.0, 1.0) : sign_(x); }
 
+/* 0 if x[0..n) are all finite, else NaN (or, if the sum overflows, also NaN: the detailed check
+ * that follows a nonzero probe then finds nothing) */
+static double finite_probe(const double *x, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i = 0;
+    for (; i + 1 < n; i += 2) {
+        s0 += x[i];
+        s1 += x[i + 1];
+    }
+    if (i < n) s0 += x[i];
+    return (s0 + s1) * 0.0;
+}
+
+/* y = M x for M = blockdiag(Mv, Mq): the sums of the dense product, without its zero terms */
+static void task_M_vec(const uvms_task_blocks *t, int m, const double *x, double *y)
+{
+    for (int i = 0; i < 6; i++) {
+        double s = 0.0;
+        for (int k = 0; k < 6; k++) s += t->Mv[i][k] * x[k];
+        y[i] = s;
+    }
+    for (int i = 0; i < m; i++) {
+        double s = 0.0;
+        for (int k = 0; k < m; k++) s += t->Mq[i][k] * x[6 + k];
+        y[6 + i] = s;
+    }
+}
+
+/* x1 = M^-1 x1, x2 = M^-1 x2 from the factors of M = blockdiag(Mv, Mq) (Cholesky, or LU with
+ * pivots piv) */
+static void solve_M(int use_lu, double (*Lv)[6], double (*Lq)[UVMS_MAX_JOINTS], const int *piv, int m, double *x1,
+                    double *x2)
+{
+    if (use_lu) {
+        uvms_lu_solve_s(6, &Lv[0][0], 6, piv, x1);
+        uvms_lu_solve_s(m, &Lq[0][0], UVMS_MAX_JOINTS, piv + 6, x1 + 6);
+        uvms_lu_solve_s(6, &Lv[0][0], 6, piv, x2);
+        uvms_lu_solve_s(m, &Lq[0][0], UVMS_MAX_JOINTS, piv + 6, x2 + 6);
+    } else {
+        uvms_chol_solve2_s(6, &Lv[0][0], 6, x1, x2);
+        uvms_chol_solve2_s(m, &Lq[0][0], UVMS_MAX_JOINTS, x1 + 6, x2 + 6);
+    }
+}
+
 int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input *in, double dt,
                    uvms_ctrl_output *out, char *msg, size_t msg_len)
 {
@@ -93,14 +138,21 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
     const uvms_gains *g = &c->gains;
     int rc, m = p->m, n = 6 + m, nt = p->n_thr;
     uvms_msg_ok(msg, msg_len);
-    if ((rc = uvms_check_finite("dt", &dt, 1, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("xi_d", in->xi_d, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("xidot_d", in->xidot_d, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("xiddot_d", in->xiddot_d, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("eta", in->eta, 6, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("nu", in->nu, 6, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("q", in->q, m, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("qdot", in->qdot, m, msg, msg_len))) return rc;
+    /* one pass over all inputs; the checks that name the variable run only if something is not
+     * finite */
+    double nf = dt * 0.0 + finite_probe(in->xi_d, n) + finite_probe(in->xidot_d, n) +
+                finite_probe(in->xiddot_d, n) + finite_probe(in->eta, 6) + finite_probe(in->nu, 6) +
+                finite_probe(in->q, m) + finite_probe(in->qdot, m);
+    if (nf != 0.0) {
+        if ((rc = uvms_check_finite("dt", &dt, 1, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("xi_d", in->xi_d, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("xidot_d", in->xidot_d, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("xiddot_d", in->xiddot_d, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("eta", in->eta, 6, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("nu", in->nu, 6, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("q", in->q, m, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("qdot", in->qdot, m, msg, msg_len))) return rc;
+    }
     double r = nearbyint(dt / c->h); /* Python's round(): half to even in the default mode */
     if (!(r >= 1.0) || r > 1e6 || fabs(r * c->h - dt) > 1e-9 * fmax(dt, 1.0))
         return uvms_fail(UVMS_E_PARAM, msg, msg_len,
@@ -111,8 +163,8 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
     if ((rc = uvms_check_pitch(in->eta[4], msg, msg_len))) return rc;
 
     double xi[UVMS_MAX_N], zeta[UVMS_MAX_N], xidot[UVMS_MAX_N];
-    double J[UVMS_MAX_N][UVMS_MAX_N];
-    uvms_task task;
+    uvms_attitude att; /* J_k = blockdiag(att.R, att.T, I), J_k^-1 = blockdiag(att.R^T, att.Ti, I) */
+    uvms_task_blocks task; /* M = blockdiag(task.Mv, task.Mq) */
     for (int k = 0; k < 6; k++) {
         xi[k] = in->eta[k];
         zeta[k] = in->nu[k];
@@ -121,18 +173,19 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
         xi[6 + j] = in->q[j];
         zeta[6 + j] = in->qdot[j];
     }
-    uvms_J_k(in->eta, m, J);
-    for (int i = 0; i < n; i++) {
-        double sum = 0.0;
-        for (int k = 0; k < n; k++) sum += J[i][k] * zeta[k];
-        xidot[i] = sum;
-    }
-    if ((rc = uvms_nominal_task(&c->nominal, xi, xidot, &task, msg, msg_len))) return rc;
+    /* xidot = J @ zeta; task = self.model.task(xi, xidot) */
+    uvms_attitude_of(in->eta, &att);
+    uvms_J_k_vec(&att, m, zeta, xidot);
+    if (finite_probe(xidot, n) != 0.0 && (rc = uvms_check_finite("xidot", xidot, n, msg, msg_len)))
+        return rc; /* (overflow) */
+    uvms_nominal_task_blocks(&c->nominal, xi, xidot, &att, c->type == UVMS_CTRL_PID, &task);
+    if (finite_probe(task.f, n) != 0.0 && (rc = uvms_check_finite("task model (M, f)", task.f, n, msg, msg_len)))
+        return rc;
 
     uvms_ctrl_state st = *s;
     if (!st.started) { /* Controller._first */
         for (int i = 0; i < n; i++) {
-            double Md = task.M[i][i], wn = g->pid_wn[i];
+            double Md = (i < 6) ? task.Mv[i][i] : task.Mq[i - 6][i - 6], wn = g->pid_wn[i];
             st.K[i] = g->K_bw[i] * Md;
             st.rho[i] = -st.K[i] * xidot[i];
             st.pid_Kp[i] = 3.0 * (wn * wn) * Md;
@@ -142,7 +195,7 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
         st.started = 1;
     }
     double e[UVMS_MAX_N], edot[UVMS_MAX_N], tau[UVMS_MAX_N], U[UVMS_MAX_N], d_hat[UVMS_MAX_N];
-    double v[UVMS_MAX_N];
+    double v[UVMS_MAX_N] = {0.0}, Mv_[UVMS_MAX_N]; /* (v: quiets maybe-uninitialized) */
     for (int i = 0; i < n; i++) {
         e[i] = in->xi_d[i] - xi[i];
         edot[i] = in->xidot_d[i] - xidot[i];
@@ -152,33 +205,27 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
     int observer = (c->type == UVMS_CTRL_DOB);
     switch (c->type) {
     case UVMS_CTRL_DOB:
-    case UVMS_CTRL_NO_OBSERVER:
+    case UVMS_CTRL_NO_OBSERVER: /* dob_law */
         for (int i = 0; i < n; i++) {
             if (observer) d_hat[i] = st.rho[i] + st.K[i] * xidot[i];
             U[i] = edot[i] + g->C1[i] * e[i] + g->C2[i] * st.int_e[i];
             v[i] = in->xiddot_d[i] + g->C1[i] * edot[i] + g->C2[i] * e[i] + g->Kp[i] * U[i] +
                    st.sigma[i] * sat(U[i], g->phi[i]);
         }
-        for (int i = 0; i < n; i++) {
-            double sum = 0.0;
-            for (int k = 0; k < n; k++) sum += task.M[i][k] * v[k];
-            tau[i] = sum + task.f[i] - d_hat[i];
-        }
+        task_M_vec(&task, m, v, Mv_); /* task.M @ v */
+        for (int i = 0; i < n; i++) tau[i] = Mv_[i] + task.f[i] - d_hat[i];
         break;
     case UVMS_CTRL_SMC:
-    case UVMS_CTRL_SMC_BL:
+    case UVMS_CTRL_SMC_BL: /* smc_law */
         for (int i = 0; i < n; i++) {
             double phi = (c->type == UVMS_CTRL_SMC) ? g->smc_phi[i] : g->phi[i];
             U[i] = edot[i] + g->smc_lambda[i] * e[i];
             v[i] = in->xiddot_d[i] + g->smc_lambda[i] * edot[i] + g->smc_Ks[i] * sat(U[i], phi);
         }
-        for (int i = 0; i < n; i++) {
-            double sum = 0.0;
-            for (int k = 0; k < n; k++) sum += task.M[i][k] * v[k];
-            tau[i] = sum + task.f[i];
-        }
+        task_M_vec(&task, m, v, Mv_);
+        for (int i = 0; i < n; i++) tau[i] = Mv_[i] + task.f[i];
         break;
-    default: /* UVMS_CTRL_PID */
+    default: /* UVMS_CTRL_PID: pid_law */
         for (int i = 0; i < n; i++) {
             tau[i] = st.pid_Kp[i] * e[i] + st.pid_Ki[i] * st.int_e[i] + st.pid_Kd[i] * edot[i] + task.G[i];
             U[i] = edot[i] + e[i];
@@ -188,48 +235,43 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
     /* body wrench, joint torques, allocation */
     double tau_b[UVMS_MAX_N], tau_ba[UVMS_MAX_N], tau_app[UVMS_MAX_N];
     double thrust[UVMS_MAX_THRUSTERS], esc[UVMS_MAX_THRUSTERS];
-    for (int i = 0; i < n; i++) {
-        double sum = 0.0;
-        for (int k = 0; k < n; k++) sum += task.J[k][i] * tau[k];
-        tau_b[i] = sum;
-    }
+    uvms_J_k_tvec(&att, m, tau, tau_b); /* tau_b = task.J.T @ tau */
     for (int j = 0; j < m; j++) {
         double eff = p->joint[j].effort;
         tau_ba[6 + j] = uvms_clip(tau_b[6 + j], -eff, eff);
     }
     uvms_allocate(UVMS_CT(c->B), nt, tau_b, c->f_min, c->f_max, st.enabled, c->weights, thrust);
-    for (int i = 0; i < nt; i++) esc[i] = uvms_command_from_force(p, thrust[i]);
-    for (int r6 = 0; r6 < 6; r6++) {
-        double sum = 0.0;
-        for (int i = 0; i < nt; i++) sum += c->B[r6][i] * thrust[i];
-        tau_ba[r6] = sum;
-    }
-    for (int i = 0; i < n; i++) {
-        double sum = 0.0;
-        for (int k = 0; k < n; k++) sum += task.J_inv[k][i] * tau_ba[k];
-        tau_app[i] = sum;
-    }
-    /* internal steps */
-    double LU[UVMS_MAX_N][UVMS_MAX_N];
-    int piv[UVMS_MAX_N];
+    uvms_commands_from_forces(p, nt, thrust, esc); /* thr.command_from_force(vehicle, f) */
+    for (int r6 = 0; r6 < 6; r6++) tau_ba[r6] = uvms_dotn(c->B[r6], thrust, nt); /* alloc.B @ thrust */
+    uvms_J_k_inv_tvec(&att, m, tau_ba, tau_app); /* tau_applied = task.J_inv.T @ tau_b_applied */
+    /* internal steps. M^-1 (np.linalg.solve(task.M, ...)) by the Cholesky factors of M's two
+     * diagonal blocks (M is symmetric positive definite: J^-T M_b J^-1); should a block not
+     * factor (not positive definite numerically), by LU as LAPACK's dgesv */
+    double Lv[6][6], Lq[UVMS_MAX_JOINTS][UVMS_MAX_JOINTS];
+    int piv[UVMS_MAX_N], use_lu = 0;
     if (observer) {
-        memcpy(LU, task.M, sizeof LU);
-        if (uvms_lu_factor(n, LU, piv))
-            return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "task-space mass matrix M: singular");
+        memcpy(Lv, task.Mv, sizeof Lv);
+        memcpy(Lq, task.Mq, sizeof Lq);
+        if (uvms_chol_factor_s(6, &Lv[0][0], 6) || uvms_chol_factor_s(m, &Lq[0][0], UVMS_MAX_JOINTS)) {
+            use_lu = 1;
+            memcpy(Lv, task.Mv, sizeof Lv);
+            memcpy(Lq, task.Mq, sizeof Lq);
+            if (uvms_lu_factor_s(6, &Lv[0][0], 6, piv) || uvms_lu_factor_s(m, &Lq[0][0], UVMS_MAX_JOINTS, piv + 6))
+                return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "task-space mass matrix M: singular");
+        }
     }
     int dob_family = (c->type == UVMS_CTRL_DOB || c->type == UVMS_CTRL_NO_OBSERVER);
     for (long k = 0; k < n_sub; k++) {
         for (int i = 0; i < n; i++)
             st.int_e[i] = uvms_clip(st.int_e[i] + c->h * e[i], -g->int_limit[i], g->int_limit[i]);
-        if (observer) {
+        if (observer) { /* rho += h dob_rho_rate(task, tau_applied, d_hat, U, K, obs_cross) */
             double x1[UVMS_MAX_N], x2[UVMS_MAX_N];
             for (int i = 0; i < n; i++) {
                 double dh = st.rho[i] + st.K[i] * xidot[i];
                 x1[i] = tau_app[i] + dh - task.f[i];
                 x2[i] = U[i];
             }
-            uvms_lu_solve(n, LU, piv, x1);
-            uvms_lu_solve(n, LU, piv, x2);
+            solve_M(use_lu, Lv, Lq, piv, m, x1, x2);
             for (int i = 0; i < n; i++)
                 st.rho[i] = st.rho[i] + c->h * (-st.K[i] * x1[i] - g->obs_cross * x2[i]);
         }
@@ -241,9 +283,11 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
         }
     }
     /* outputs */
-    if ((rc = uvms_check_finite("controller output tau", tau, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("controller output thrust", thrust, nt, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("controller state rho", st.rho, n, msg, msg_len))) return rc;
+    if (finite_probe(tau, n) + finite_probe(thrust, nt) + finite_probe(st.rho, n) != 0.0) {
+        if ((rc = uvms_check_finite("controller output tau", tau, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("controller output thrust", thrust, nt, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("controller state rho", st.rho, n, msg, msg_len))) return rc;
+    }
     memset(out, 0, sizeof *out);
     for (int i = 0; i < n; i++) {
         out->tau[i] = tau[i];

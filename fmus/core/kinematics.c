@@ -52,14 +52,26 @@ void uvms_rot_rpy(const double rpy[3], uvms_mat3 R)
     rot_rpy_sc(cos(rpy[0]), sin(rpy[0]), cos(rpy[1]), sin(rpy[1]), cos(rpy[2]), sin(rpy[2]), R);
 }
 
+/* rot_axis: 1 + sin(angle) K + (1 - cos(angle)) K K with K = skew(axis), written out with the
+ * zero entries of K dropped from the sums (K K's entries are the same products, in the same
+ * order, as the generic 3x3 product's nonzero terms) */
 void uvms_rot_axis(const double axis[3], double angle, uvms_mat3 R)
 {
-    uvms_mat3 K, K2;
-    uvms_skew(axis, K);
-    uvms_mat3_mul(K, K, K2);
+    double x = axis[0], y = axis[1], z = axis[2];
     double s = sin(angle), c1 = 1.0 - cos(angle);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) R[i][j] = ((i == j) ? 1.0 : 0.0) + s * K[i][j] + c1 * K2[i][j];
+    /* K = [[0, -z, y], [z, 0, -x], [-y, x, 0]] */
+    double k00 = -z * z + y * -y, k01 = y * x, k02 = -z * -x;
+    double k10 = -x * -y, k11 = z * -z + -x * x, k12 = z * y;
+    double k20 = x * z, k21 = -y * -z, k22 = -y * y + x * -x;
+    R[0][0] = 1.0 + c1 * k00;
+    R[0][1] = s * -z + c1 * k01;
+    R[0][2] = s * y + c1 * k02;
+    R[1][0] = s * z + c1 * k10;
+    R[1][1] = 1.0 + c1 * k11;
+    R[1][2] = s * -x + c1 * k12;
+    R[2][0] = s * -y + c1 * k20;
+    R[2][1] = s * x + c1 * k21;
+    R[2][2] = 1.0 + c1 * k22;
 }
 
 /* T_Theta, its inverse and its derivative from the sines and cosines (kinematics.T_theta, T_theta_inv,

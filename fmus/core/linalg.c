@@ -2,34 +2,14 @@
  * linalg.c - small dense linear algebra of the core: 3-vector helpers, LU with partial pivoting
  * (the mass-matrix and CLIK solves, numpy.linalg.solve = LAPACK dgesv), and the cyclic Jacobi
  * eigenvalue method for the allocator's 6 x 6 symmetric pseudo-inverse (numpy.linalg.eigh).
+ * (The 3-vector and 3 x 3 helpers are static inline in uvms_internal.h.)
  */
 #include <math.h>
 
 #include "uvms_internal.h"
 
-void uvms_cross(const double a[3], const double b[3], double out[3])
-{
-    double x = a[1] * b[2] - a[2] * b[1];
-    double y = a[2] * b[0] - a[0] * b[2];
-    double z = a[0] * b[1] - a[1] * b[0];
-    out[0] = x;
-    out[1] = y;
-    out[2] = z;
-}
-
-double uvms_dot3(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
 double uvms_norm3(const double a[3]) { return sqrt(uvms_dot3(a, a)); }
-
-void uvms_mat3_mul_(const double (*A)[3], const double (*B)[3], double (*C)[3])
-{
-    uvms_mat3 T;
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++)
-            T[i][j] = A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) C[i][j] = T[i][j];
-}
 
 void uvms_mat3_mul_tn_(const double (*A)[3], const double (*B)[3], double (*C)[3])
 {
@@ -39,24 +19,6 @@ void uvms_mat3_mul_tn_(const double (*A)[3], const double (*B)[3], double (*C)[3
             T[i][j] = A[0][i] * B[0][j] + A[1][i] * B[1][j] + A[2][i] * B[2][j];
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) C[i][j] = T[i][j];
-}
-
-void uvms_mat3_vec_(const double (*A)[3], const double x[3], double y[3])
-{
-    double t[3];
-    for (int i = 0; i < 3; i++) t[i] = A[i][0] * x[0] + A[i][1] * x[1] + A[i][2] * x[2];
-    y[0] = t[0];
-    y[1] = t[1];
-    y[2] = t[2];
-}
-
-void uvms_mat3_tvec_(const double (*A)[3], const double x[3], double y[3])
-{
-    double t[3];
-    for (int i = 0; i < 3; i++) t[i] = A[0][i] * x[0] + A[1][i] * x[1] + A[2][i] * x[2];
-    y[0] = t[0];
-    y[1] = t[1];
-    y[2] = t[2];
 }
 
 void uvms_skew(const double v[3], uvms_mat3 S)
@@ -73,13 +35,18 @@ void uvms_skew(const double v[3], uvms_mat3 S)
 }
 
 /* ------------------------------------------------------------------ LU */
-int uvms_lu_factor(int n, double (*A)[UVMS_MAX_N], int *piv)
+/* A[i][j] = A[i * lda + j]. (For a block-diagonal matrix, factoring the diagonal blocks separately
+ * gives bitwise the factors of the whole: partial pivoting never picks a row outside a block, whose
+ * other rows hold exact zeros in the pivot column, and the zeros contribute nothing; the
+ * controller's fallback for a block that is not numerically positive definite relies on that.) */
+int uvms_lu_factor_s(int n, double *A, int lda, int *piv)
 {
     for (int k = 0; k < n; k++) {
+        double *Ak = A + k * lda;
         int p = k;
-        double best = fabs(A[k][k]);
+        double best = fabs(Ak[k]);
         for (int i = k + 1; i < n; i++) {
-            double v = fabs(A[i][k]);
+            double v = fabs(A[i * lda + k]);
             if (v > best) {
                 best = v;
                 p = i;
@@ -88,24 +55,26 @@ int uvms_lu_factor(int n, double (*A)[UVMS_MAX_N], int *piv)
         piv[k] = p;
         if (!(best > 0.0)) return UVMS_E_SINGULAR; /* zero pivot (or NaN) */
         if (p != k) {
+            double *Ap = A + p * lda;
             for (int j = 0; j < n; j++) {
-                double t = A[k][j];
-                A[k][j] = A[p][j];
-                A[p][j] = t;
+                double t = Ak[j];
+                Ak[j] = Ap[j];
+                Ap[j] = t;
             }
         }
-        double inv = 1.0 / A[k][k];
+        double inv = 1.0 / Ak[k];
         for (int i = k + 1; i < n; i++) {
-            double l = A[i][k] * inv;
-            A[i][k] = l;
+            double *Ai = A + i * lda;
+            double l = Ai[k] * inv;
+            Ai[k] = l;
             if (l != 0.0)
-                for (int j = k + 1; j < n; j++) A[i][j] -= l * A[k][j];
+                for (int j = k + 1; j < n; j++) Ai[j] -= l * Ak[j];
         }
     }
     return UVMS_OK;
 }
 
-void uvms_lu_solve_(int n, const double (*LU)[UVMS_MAX_N], const int *piv, double *b)
+void uvms_lu_solve_s(int n, const double *LU, int lda, const int *piv, double *b)
 {
     for (int k = 0; k < n; k++) {
         int p = piv[k];
@@ -116,14 +85,72 @@ void uvms_lu_solve_(int n, const double (*LU)[UVMS_MAX_N], const int *piv, doubl
         }
     }
     for (int i = 1; i < n; i++) {
+        const double *Li = LU + i * lda;
         double s = b[i];
-        for (int j = 0; j < i; j++) s -= LU[i][j] * b[j];
+        for (int j = 0; j < i; j++) s -= Li[j] * b[j];
         b[i] = s;
     }
     for (int i = n - 1; i >= 0; i--) {
+        const double *Li = LU + i * lda;
         double s = b[i];
-        for (int j = i + 1; j < n; j++) s -= LU[i][j] * b[j];
-        b[i] = s / LU[i][i];
+        for (int j = i + 1; j < n; j++) s -= Li[j] * b[j];
+        b[i] = s / Li[i];
+    }
+}
+
+int uvms_lu_factor(int n, double (*A)[UVMS_MAX_N], int *piv) { return uvms_lu_factor_s(n, &A[0][0], UVMS_MAX_N, piv); }
+
+void uvms_lu_solve_(int n, const double (*LU)[UVMS_MAX_N], const int *piv, double *b)
+{
+    uvms_lu_solve_s(n, &LU[0][0], UVMS_MAX_N, piv, b);
+}
+
+/* ------------------------------------------------------------------ Cholesky */
+/* A = L L^T for a symmetric positive definite A (row stride lda, lower triangle read); L overwrites
+ * the lower triangle. UVMS_E_SINGULAR if a pivot is not > 0 (not positive definite, or NaN). */
+int uvms_chol_factor_s(int n, double *A, int lda)
+{
+    for (int j = 0; j < n; j++) {
+        double *Aj = A + j * lda;
+        double d = Aj[j];
+        for (int k = 0; k < j; k++) d -= Aj[k] * Aj[k];
+        if (!(d > 0.0)) return UVMS_E_SINGULAR;
+        double ljj = sqrt(d);
+        Aj[j] = ljj;
+        for (int i = j + 1; i < n; i++) {
+            double *Ai = A + i * lda;
+            double s = Ai[j];
+            for (int k = 0; k < j; k++) s -= Ai[k] * Aj[k];
+            Ai[j] = s / ljj;
+        }
+    }
+    return UVMS_OK;
+}
+
+/* b1 = A^-1 b1, b2 = A^-1 b2 from uvms_chol_factor_s's L: L y = b, L^T x = y (both right-hand
+ * sides in one pass over L) */
+void uvms_chol_solve2_s(int n, const double *L, int lda, double *b1, double *b2)
+{
+    for (int i = 0; i < n; i++) {
+        const double *Li = L + i * lda;
+        double s1 = b1[i], s2 = b2[i];
+        for (int k = 0; k < i; k++) {
+            s1 -= Li[k] * b1[k];
+            s2 -= Li[k] * b2[k];
+        }
+        b1[i] = s1 / Li[i];
+        b2[i] = s2 / Li[i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s1 = b1[i], s2 = b2[i];
+        for (int k = i + 1; k < n; k++) {
+            double l = L[k * lda + i];
+            s1 -= l * b1[k];
+            s2 -= l * b2[k];
+        }
+        double d = L[i * lda + i];
+        b1[i] = s1 / d;
+        b2[i] = s2 / d;
     }
 }
 
@@ -195,18 +222,18 @@ void uvms_jacobi_eig_(int n, const double (*A)[6], double *w, double (*V)[6])
     }
 }
 
-void uvms_sym_pinv6_(const double (*A)[6], double (*P)[6])
+void uvms_sym_pinv_(int n, const double (*A)[6], double (*P)[6])
 {
     double w[6], V[6][6], inv_w[6];
-    uvms_jacobi_eig(6, A, w, V);
+    uvms_jacobi_eig(n, A, w, V);
     double w_max = 0.0;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < n; i++)
         if (w[i] > w_max) w_max = w[i];
-    for (int i = 0; i < 6; i++) inv_w[i] = (w[i] > UVMS_PINV_RTOL * w_max) ? 1.0 / w[i] : 0.0;
-    for (int i = 0; i < 6; i++)
-        for (int j = 0; j < 6; j++) {
+    for (int i = 0; i < n; i++) inv_w[i] = (w[i] > UVMS_PINV_RTOL * w_max) ? 1.0 / w[i] : 0.0;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
             double s = 0.0;
-            for (int k = 0; k < 6; k++) s += V[i][k] * inv_w[k] * V[j][k];
+            for (int k = 0; k < n; k++) s += V[i][k] * inv_w[k] * V[j][k];
             P[i][j] = s;
         }
 }

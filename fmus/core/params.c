@@ -48,11 +48,6 @@ int uvms_check_pitch(double theta, char *msg, size_t msg_len)
     return UVMS_OK;
 }
 
-double uvms_clip(double x, double lo, double hi)
-{
-    double v = (x < lo) ? lo : x;
-    return (v > hi) ? hi : v;
-}
 
 /* ------------------------------------------------------------------ checks */
 #define FAIL(...) return uvms_fail(UVMS_E_PARAM, msg, msg_len, __VA_ARGS__)

@@ -72,7 +72,6 @@ static void bias(const uvms_plant_model *pm, const uvms_tf *tf, const double *et
     uvms_poses ps;
     uvms_mat3 R_nb;
     double f_ext[UVMS_MAX_JOINTS + 1][6], w[UVMS_MAX_JOINTS + 1][6];
-    double zero6[6] = {0, 0, 0, 0, 0, 0}, zerom[UVMS_MAX_JOINTS] = {0};
     uvms_body_poses(ch, tf, &ps);
     uvms_rot_rpy(eta + 3, R_nb);
     memset(f_ext, 0, sizeof f_ext);
@@ -88,7 +87,7 @@ static void bias(const uvms_plant_model *pm, const uvms_tf *tf, const double *et
         for (int b = 0; b <= m; b++)
             for (int k = 0; k < 6; k++) f_ext[b][k] = f_ext[b][k] + w[b][k];
     }
-    uvms_rnea_tf(ch, tf, nu, qd, zero6, zerom, f_ext, h);
+    uvms_rnea_bias(ch, tf, nu, qd, f_ext, h); /* rnea(ch, q, nu, qd, 0, 0, f_ext, tf) */
     double nu_c[6], nu_r[6];
     uvms_mat3_tvec(R_nb, v_c, nu_c);
     nu_c[3] = nu_c[4] = nu_c[5] = 0.0;

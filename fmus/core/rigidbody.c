@@ -13,7 +13,6 @@ typedef double uvms_mat6[6][6];
 #define plucker(R, p, X) plucker_(UVMS_C3(R), (p), (X))
 #define add_congruence(X, Ic, I) add_congruence_(UVMS_C6(X), UVMS_C6(Ic), (I))
 #define mat6_vec(A, x, y) mat6_vec_(UVMS_C6(A), (x), (y))
-#define mat6_tvec(A, x, y) mat6_tvec_(UVMS_C6(A), (x), (y))
 
 static void spatial_inertia_(double mass, const double com[3], const double (*inertia_com)[3], uvms_mat6 I)
 {
@@ -77,15 +76,17 @@ static void mat6_vec_(const double (*A)[6], const double x[6], double y[6])
     memcpy(y, t, sizeof t);
 }
 
-static void mat6_tvec_(const double (*A)[6], const double x[6], double y[6])
+/* y = I x for a link's spatial inertia [[m 1, S(h)^T], [S(h), Ib]] (spatial_inertia, plus the
+ * payload's): the dense sums with the structural zeros (the off-diagonal of m 1 and the diagonal
+ * of S(h)) dropped, i.e. the same value as mat6_vec */
+static void link_inertia_vec(const double (*I)[6], const double x[6], double y[6])
 {
-    double t[6];
-    for (int i = 0; i < 6; i++) {
-        double s = 0.0;
-        for (int k = 0; k < 6; k++) s += A[k][i] * x[k];
-        t[i] = s;
-    }
-    memcpy(y, t, sizeof t);
+    y[0] = I[0][0] * x[0] + I[0][4] * x[4] + I[0][5] * x[5];
+    y[1] = I[1][1] * x[1] + I[1][3] * x[3] + I[1][5] * x[5];
+    y[2] = I[2][2] * x[2] + I[2][3] * x[3] + I[2][4] * x[4];
+    y[3] = I[3][1] * x[1] + I[3][2] * x[2] + I[3][3] * x[3] + I[3][4] * x[4] + I[3][5] * x[5];
+    y[4] = I[4][0] * x[0] + I[4][2] * x[2] + I[4][3] * x[3] + I[4][4] * x[4] + I[4][5] * x[5];
+    y[5] = I[5][0] * x[0] + I[5][1] * x[1] + I[5][3] * x[3] + I[5][4] * x[4] + I[5][5] * x[5];
 }
 
 static void set_hydro(uvms_hydro *h, double mass, const double com[3], double volume, const double cob[3])
@@ -236,6 +237,48 @@ void uvms_cross_force(const double v[6], const double f[6], double out[6])
     out[5] = b[2] + c[2];
 }
 
+/* rnea: fb = I @ a[b] + cross_force(v[b], I @ v[b]) (- f_ext[b]) for every body */
+static void body_wrenches(const uvms_chain *ch, const double (*v)[6], const double (*a)[6],
+                          const double (*f_ext)[6], double (*f)[6])
+{
+    for (int b = 0; b <= ch->m; b++) {
+        double Ia[6], Iv[6], cf[6];
+        if (b == 0) { /* the vehicle with the arm's base: a general 6 x 6 */
+            mat6_vec(ch->inertia[0], a[0], Ia);
+            mat6_vec(ch->inertia[0], v[0], Iv);
+        } else {
+            link_inertia_vec(UVMS_C6(ch->inertia[b]), a[b], Ia);
+            link_inertia_vec(UVMS_C6(ch->inertia[b]), v[b], Iv);
+        }
+        uvms_cross_force(v[b], Iv, cf);
+        uvms_add3(Ia, cf, f[b]);
+        uvms_add3(Ia + 3, cf + 3, f[b] + 3);
+        if (f_ext) {
+            uvms_sub3(f[b], f_ext[b], f[b]);
+            uvms_sub3(f[b] + 3, f_ext[b] + 3, f[b] + 3);
+        }
+    }
+}
+
+/* rnea's backward pass: tau[6 + i - 1] = axis . f_i[3:], f_parent += X^T f_i (f is overwritten) */
+static void rnea_backward(const uvms_chain *ch, const uvms_tf *tf, double (*f)[6], double *tau)
+{
+    for (int i = ch->m; i > 0; i--) {
+        const double (*R)[3] = tf->R[i - 1];
+        const double *p = tf->p[i - 1];
+        double fl[3], ft[3], c[3];
+        tau[6 + i - 1] = uvms_dot3(ch->axis[i - 1], f[i] + 3);
+        /* fl = R @ f_i[:3]; f_parent += [fl, R @ f_i[3:] + p x fl] */
+        uvms_mat3_vec(R, f[i], fl);
+        uvms_mat3_vec(R, f[i] + 3, ft);
+        uvms_cross(p, fl, c);
+        uvms_add3(ft, c, ft);
+        uvms_add3(f[i - 1], fl, f[i - 1]);
+        uvms_add3(f[i - 1] + 3, ft, f[i - 1] + 3);
+    }
+    for (int k = 0; k < 6; k++) tau[k] = f[0][k];
+}
+
 void uvms_rnea_tf_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, const double *qd,
                   const double *a0, const double *qdd, const double (*f_ext)[6], double *tau)
 {
@@ -264,30 +307,55 @@ void uvms_rnea_tf_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, co
         uvms_cross(w, sqd, t2);
         for (int k = 0; k < 3; k++) a[i + 1][3 + k] = t1[k] + ax[k] * qdd[i] + t2[k];
     }
-    for (int b = 0; b <= m; b++) {
-        double Ia[6], Iv[6], cf[6];
-        mat6_vec(ch->inertia[b], a[b], Ia);
-        mat6_vec(ch->inertia[b], v[b], Iv);
-        uvms_cross_force(v[b], Iv, cf);
-        for (int k = 0; k < 6; k++) {
-            f[b][k] = Ia[k] + cf[k];
-            if (f_ext) f[b][k] = f[b][k] - f_ext[b][k];
+    body_wrenches(ch, UVMS_C6(v), UVMS_C6(a), f_ext, f);
+    rnea_backward(ch, tf, f, tau);
+}
+
+/* rnea_tf with a0 = qdd = 0: the forward pass without the terms these zeros make exact zeros
+ * (X a_p for the first link, axis qdd), so the result is bitwise uvms_rnea_tf's */
+void uvms_rnea_bias_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, const double *qd,
+                     const double (*f_ext)[6], double *tau)
+{
+    int m = ch->m;
+    double v[UVMS_MAX_JOINTS + 1][6], a[UVMS_MAX_JOINTS + 1][6], f[UVMS_MAX_JOINTS + 1][6];
+    memcpy(v[0], nu, sizeof v[0]);
+    for (int k = 0; k < 6; k++) a[0][k] = 0.0;
+    for (int i = 0; i < m; i++) {
+        const double *vp = v[i], *ap = a[i], *ax = ch->axis[i];
+        const double (*R)[3] = tf->R[i];
+        const double *p = tf->p[i];
+        double *vi = v[i + 1], *ai = a[i + 1];
+        double c[3], d[3], sqd[3], t1[3], t2[3];
+        /* w = R.T @ vp[3:] + ax qd; vi = [R.T @ (vp[:3] - p x vp[3:]); w] */
+        uvms_mat3_tvec(R, vp + 3, vi + 3);
+        uvms_axpy3(qd[i], ax, vi + 3, vi + 3);
+        uvms_cross(p, vp + 3, c);
+        uvms_sub3(vp, c, d);
+        uvms_mat3_tvec(R, d, vi);
+        /* ai = [R.T @ (ap[:3] - p x ap[3:]) + vi[:3] x sqd; R.T @ ap[3:] + w x sqd], sqd = ax qd */
+        uvms_scale3(qd[i], ax, sqd);
+        uvms_cross(vi, sqd, ai);
+        uvms_cross(vi + 3, sqd, ai + 3);
+        if (i > 0) {
+            uvms_cross(p, ap + 3, c);
+            uvms_sub3(ap, c, d);
+            uvms_mat3_tvec(R, d, t1);
+            uvms_add3(t1, ai, ai);
+            uvms_mat3_tvec(R, ap + 3, t2);
+            uvms_add3(t2, ai + 3, ai + 3);
         }
     }
-    for (int i = m; i > 0; i--) {
-        const double (*R)[3] = tf->R[i - 1];
-        const double *p = tf->p[i - 1];
-        double fl[3], ft[3], c[3];
-        tau[6 + i - 1] = uvms_dot3(ch->axis[i - 1], f[i] + 3);
-        uvms_mat3_vec(R, f[i], fl);
-        uvms_mat3_vec(R, f[i] + 3, ft);
-        uvms_cross(p, fl, c);
-        for (int k = 0; k < 3; k++) {
-            f[i - 1][k] = f[i - 1][k] + fl[k];
-            f[i - 1][3 + k] = f[i - 1][3 + k] + (ft[k] + c[k]);
-        }
-    }
-    for (int k = 0; k < 6; k++) tau[k] = f[0][k];
+    body_wrenches(ch, UVMS_C6(v), UVMS_C6(a), f_ext, f);
+    rnea_backward(ch, tf, f, tau);
+}
+
+/* With no motion every body's wrench is -f_ext (I 0 + 0 x* I 0 - f_ext, exactly) */
+void uvms_rnea_static_(const uvms_chain *ch, const uvms_tf *tf, const double (*f_ext)[6], double *tau)
+{
+    double f[UVMS_MAX_JOINTS + 1][6];
+    for (int b = 0; b <= ch->m; b++)
+        for (int k = 0; k < 6; k++) f[b][k] = -f_ext[b][k];
+    rnea_backward(ch, tf, f, tau);
 }
 
 void uvms_rnea(const uvms_chain *ch, const double *q, const double *nu, const double *qd,
@@ -298,38 +366,133 @@ void uvms_rnea(const uvms_chain *ch, const double *q, const double *nu, const do
     uvms_rnea_tf(ch, &tf, nu, qd, a0, qdd, f_ext, tau);
 }
 
+/* ------------------------------------------------------------------ CRBA
+ * A rigid body's spatial inertia at a frame origin, [linear; angular] ordering, is
+ * [[m 1, S(h)^T], [S(h), Ib]] with h = m c (first moment) and Ib the rotational inertia about the
+ * origin (spatial_inertia builds exactly that for every link; the payload adds another). The CRBA
+ * keeps the composite inertias of the links in this form: X^T I X for the motion transform
+ * X = [[E, -E S(p)], [0, E]] (E = R^T, plucker) is, with a = R h (RBDA eq. 2.66),
+ *   m' = m,  h' = a + m p,  Ib' = R Ib R^T - S(a) S(p) - S(p) S(a) - m S(p) S(p)
+ *      = R Ib R^T - (p a^T + a p^T) + 2 (a . p) 1 - m (p p^T - (p . p) 1),
+ * about 90 flops instead of the two 6 x 6 products of Ic[i - 1] += X[i].T @ Ic[i] @ X[i]
+ * (rigidbody.crba), the same matrix up to rounding. The vehicle's inertia (with the arm's base
+ * attached by a 6 x 6 congruence in uvms_chain_build) stays a general 6 x 6 matrix; the links'
+ * composite is added to it in 6 x 6 form. */
+typedef struct {
+    double m, h[3], I[3][3];
+} rb_inertia;
+
+static void rbi_of_link(const double (*S6)[6], rb_inertia *r)
+{
+    r->m = S6[0][0];
+    r->h[0] = S6[5][1]; /* S(h) = S6[3:6, 0:3] */
+    r->h[1] = S6[3][2];
+    r->h[2] = S6[4][0];
+    memcpy(r->I[0], S6[3] + 3, sizeof r->I[0]);
+    memcpy(r->I[1], S6[4] + 3, sizeof r->I[1]);
+    memcpy(r->I[2], S6[5] + 3, sizeof r->I[2]);
+}
+
+/* parent += X^T child X for the child frame at (R, p) in the parent */
+static void rbi_add_transformed(const rb_inertia *c, const double (*R)[3], const double p[3], rb_inertia *parent)
+{
+    double a[3], hp[3], RI[3][3];
+    uvms_mat3_vec(R, c->h, a);
+    uvms_mat3_mul(R, c->I, RI);
+    double m = c->m, d = 2.0 * uvms_dot3(a, p) + m * uvms_dot3(p, p);
+    parent->m = parent->m + m;
+    uvms_axpy3(m, p, a, hp); /* h' = a + m p */
+    uvms_add3(parent->h, hp, parent->h);
+    /* Ib' = (R Ib) R^T - (p a^T + a p^T) - m p p^T + d 1, upper triangle (symmetric) */
+#define IB(i, j)                                                                  \
+    (RI[i][0] * R[j][0] + RI[i][1] * R[j][1] + RI[i][2] * R[j][2] - (p[i] * a[j] + a[i] * p[j]) - \
+     m * (p[i] * p[j]))
+    double i00 = IB(0, 0) + d, i01 = IB(0, 1), i02 = IB(0, 2);
+    double i11 = IB(1, 1) + d, i12 = IB(1, 2), i22 = IB(2, 2) + d;
+#undef IB
+    parent->I[0][0] = parent->I[0][0] + i00;
+    parent->I[0][1] = parent->I[1][0] = parent->I[0][1] + i01;
+    parent->I[0][2] = parent->I[2][0] = parent->I[0][2] + i02;
+    parent->I[1][1] = parent->I[1][1] + i11;
+    parent->I[1][2] = parent->I[2][1] = parent->I[1][2] + i12;
+    parent->I[2][2] = parent->I[2][2] + i22;
+}
+
+/* F = X^T F (a force through the joint to the parent: [R fl; R fa + p x (R fl)]) */
+static void force_to_parent(const double (*R)[3], const double p[3], double F[6])
+{
+    double fl[3], fa[3], c[3];
+    uvms_mat3_vec(R, F, fl);
+    uvms_mat3_vec(R, F + 3, fa);
+    uvms_cross(p, fl, c);
+    for (int k = 0; k < 3; k++) {
+        F[k] = fl[k];
+        F[3 + k] = fa[k] + c[k];
+    }
+}
+
+/* rigidbody.crba; Mv = M[0:6, 0:6] (stride 6 or UVMS_MAX_N via ldv), Mq = M[6:, 6:] (stride ldq),
+ * coupling = M[0:6, 6:] as coupling[k * ldc + i] (NULL: not computed) */
+static void crba_(const uvms_chain *ch, const uvms_tf *tf, double *Mv, int ldv, double *Mq, int ldq,
+                  double *coupling, int ldc)
+{
+    int m = ch->m;
+    rb_inertia Ic[UVMS_MAX_JOINTS + 1];
+    /* Ic[i - 1] += X[i].T @ Ic[i] @ X[i], i = m .. 1 (Ic[0] starts at zero: the links' part) */
+    memset(&Ic[0], 0, sizeof Ic[0]);
+    for (int i = 1; i <= m; i++) rbi_of_link(UVMS_C6(ch->inertia[i]), &Ic[i]);
+    for (int i = m; i > 0; i--) rbi_add_transformed(&Ic[i], tf->R[i - 1], tf->p[i - 1], &Ic[i - 1]);
+    /* M[0:6, 0:6] = Ic[0] = chain.inertia[0] + the links' composite, [[m 1, S(h)^T], [S(h), Ib]] */
+    {
+        const rb_inertia *c = &Ic[0];
+        const double (*I0)[6] = UVMS_C6(ch->inertia[0]);
+        uvms_mat3 S;
+        uvms_skew(c->h, S);
+        for (int i = 0; i < 3; i++) {
+            double *top = Mv + i * ldv, *bot = Mv + (3 + i) * ldv;
+            uvms_sub3(I0[i] + 3, S[i], top + 3);
+            uvms_add3(I0[3 + i], S[i], bot);
+            uvms_add3(I0[3 + i] + 3, c->I[i], bot + 3);
+            top[0] = I0[i][0];
+            top[1] = I0[i][1];
+            top[2] = I0[i][2];
+            top[i] = top[i] + c->m;
+        }
+    }
+    for (int i = 1; i <= m; i++) {
+        /* F = Ic[i][:, 3:6] @ axis = [axis x h; Ib axis]; M[5 + i, 5 + i] = axis . F[3:] */
+        const double *ax = ch->axis[i - 1];
+        const rb_inertia *c = &Ic[i];
+        double F[6];
+        uvms_cross(ax, c->h, F);
+        uvms_mat3_vec(c->I, ax, F + 3);
+        Mq[(i - 1) * ldq + (i - 1)] = uvms_dot3(ax, F + 3);
+        /* while j > 0: F = X[j].T @ F; j -= 1; M[5 + j, 5 + i] = M[5 + i, 5 + j] = axis[j - 1] @ F[3:]
+         * (j = 0: the vehicle-arm coupling M[0:6, 5 + i] = F) */
+        for (int j = i; j > 1; j--) {
+            force_to_parent(tf->R[j - 1], tf->p[j - 1], F);
+            double v = uvms_dot3(ch->axis[j - 2], F + 3);
+            Mq[(j - 2) * ldq + (i - 1)] = v;
+            Mq[(i - 1) * ldq + (j - 2)] = v;
+        }
+        if (coupling) {
+            force_to_parent(tf->R[0], tf->p[0], F);
+            for (int k = 0; k < 6; k++) coupling[k * ldc + (i - 1)] = F[k];
+        }
+    }
+}
+
 void uvms_crba_tf(const uvms_chain *ch, const uvms_tf *tf, double (*M)[UVMS_MAX_N])
 {
     int m = ch->m;
-    uvms_mat6 X[UVMS_MAX_JOINTS + 1], Ic[UVMS_MAX_JOINTS + 1];
-    memcpy(Ic, ch->inertia, sizeof(uvms_mat6) * (size_t)(m + 1));
-    for (int i = 1; i <= m; i++) plucker(tf->R[i - 1], tf->p[i - 1], X[i]);
-    for (int i = m; i > 0; i--) add_congruence(X[i], Ic[i], Ic[i - 1]);
-    for (int i = 0; i < 6 + m; i++)
-        for (int j = 0; j < 6 + m; j++) M[i][j] = 0.0;
-    for (int i = 0; i < 6; i++)
-        for (int j = 0; j < 6; j++) M[i][j] = Ic[0][i][j];
-    for (int i = 1; i <= m; i++) {
-        const double *ax = ch->axis[i - 1];
-        double F[6];
-        for (int k = 0; k < 6; k++) F[k] = Ic[i][k][3] * ax[0] + Ic[i][k][4] * ax[1] + Ic[i][k][5] * ax[2];
-        M[5 + i][5 + i] = uvms_dot3(ax, F + 3);
-        int j = i;
-        while (j > 0) {
-            mat6_tvec(X[j], F, F);
-            j--;
-            if (j == 0) {
-                for (int k = 0; k < 6; k++) {
-                    M[k][5 + i] = F[k];
-                    M[5 + i][k] = F[k];
-                }
-            } else {
-                double v = uvms_dot3(ch->axis[j - 1], F + 3);
-                M[5 + j][5 + i] = v;
-                M[5 + i][5 + j] = v;
-            }
-        }
-    }
+    crba_(ch, tf, &M[0][0], UVMS_MAX_N, &M[6][6], UVMS_MAX_N, &M[0][6], UVMS_MAX_N);
+    for (int k = 0; k < 6; k++)
+        for (int i = 0; i < m; i++) M[6 + i][k] = M[k][6 + i];
+}
+
+void uvms_crba_blocks(const uvms_chain *ch, const uvms_tf *tf, double (*Mv)[6], double (*Mq)[UVMS_MAX_JOINTS])
+{
+    crba_(ch, tf, &Mv[0][0], 6, &Mq[0][0], UVMS_MAX_JOINTS, NULL, 0);
 }
 
 void uvms_crba(const uvms_chain *ch, const double *q, double *M)
@@ -344,29 +507,45 @@ void uvms_crba(const uvms_chain *ch, const double *q, double *M)
         for (int j = 0; j < n; j++) M[i * n + j] = Ms[i][j];
 }
 
+/* body b's weight and buoyancy for NED z (down) in its frame */
+static void hydrostatic_wrench(const uvms_chain *ch, int b, const double down[3], double g, double rho, double w[6])
+{
+    for (int k = 0; k < 6; k++) w[k] = 0.0;
+    for (int h = 0; h < ch->n_hydro[b]; h++) {
+        const uvms_hydro *hy = &ch->hydro[b][h];
+        double Fw[3], Fb[3], c1[3], c2[3];
+        uvms_scale3(hy->mass * g, down, Fw);
+        uvms_scale3(-rho * g * hy->volume, down, Fb);
+        uvms_cross(hy->com, Fw, c1);
+        uvms_cross(hy->cob, Fb, c2);
+        /* w += [Fw + Fb; com x Fw + cob x Fb] */
+        uvms_add3(Fw, Fb, Fw);
+        uvms_add3(c1, c2, c1);
+        uvms_add3(w, Fw, w);
+        uvms_add3(w + 3, c1, w + 3);
+    }
+}
+
 void uvms_hydrostatic_wrenches_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_poses *ps,
-                               double g, double rho, double (*w)[6])
+                                double g, double rho, double (*w)[6])
 {
     for (int b = 0; b <= ch->m; b++) {
-        uvms_mat3 A;
-        double down[3];
-        uvms_mat3_mul(R_nb, ps->R[b], A);
-        for (int k = 0; k < 3; k++) down[k] = A[2][k]; /* (R_nb Rv)^T e_z */
-        for (int k = 0; k < 6; k++) w[b][k] = 0.0;
-        for (int h = 0; h < ch->n_hydro[b]; h++) {
-            const uvms_hydro *hy = &ch->hydro[b][h];
-            double Fw[3], Fb[3], c1[3], c2[3];
-            double sw = hy->mass * g, sb = -rho * g * hy->volume;
-            for (int k = 0; k < 3; k++) {
-                Fw[k] = sw * down[k];
-                Fb[k] = sb * down[k];
-            }
-            uvms_cross(hy->com, Fw, c1);
-            uvms_cross(hy->cob, Fb, c2);
-            for (int k = 0; k < 3; k++) {
-                w[b][k] = w[b][k] + (Fw[k] + Fb[k]);
-                w[b][3 + k] = w[b][3 + k] + (c1[k] + c2[k]);
-            }
-        }
+        const double (*Rv)[3] = ps->R[b];
+        double down[3]; /* (R_nb Rv)^T e_z: the last row of R_nb Rv */
+        for (int k = 0; k < 3; k++) down[k] = R_nb[2][0] * Rv[0][k] + R_nb[2][1] * Rv[1][k] + R_nb[2][2] * Rv[2][k];
+        hydrostatic_wrench(ch, b, down, g, rho, w[b]);
+    }
+}
+
+/* The same from the joint transforms: down_0 = R_nb^T e_z, down_i = R_i^T down_(i-1) (a 3-vector
+ * carried along the chain instead of the body orientations R_nb Rv; equal up to rounding) */
+void uvms_hydrostatic_wrenches_tf_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_tf *tf,
+                                   double g, double rho, double (*w)[6])
+{
+    double down[3] = {R_nb[2][0], R_nb[2][1], R_nb[2][2]};
+    hydrostatic_wrench(ch, 0, down, g, rho, w[0]);
+    for (int b = 1; b <= ch->m; b++) {
+        uvms_mat3_tvec(tf->R[b - 1], down, down);
+        hydrostatic_wrench(ch, b, down, g, rho, w[b]);
     }
 }

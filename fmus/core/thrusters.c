@@ -50,12 +50,11 @@ double uvms_force_from_command(const uvms_params *p, double c)
     return uvms_interp(pwm, p->curve_pwm, p->curve_force, p->n_curve);
 }
 
-double uvms_command_from_force(const uvms_params *p, double f)
+/* thrusters.command_from_force with the branch ends i_lo, i_up of _branches */
+static double command_from_force_(const uvms_params *p, int i_lo, int i_up, double f)
 {
     const double *pwm = p->curve_pwm, *force = p->curve_force;
-    int n = p->n_curve, i_lo = 0, i_up = n - 1;
-    while (i_lo < n - 1 && !(force[i_lo] >= 0.0)) i_lo++; /* first with force >= 0 */
-    while (i_up > 0 && !(force[i_up] <= 0.0)) i_up--;     /* last with force <= 0 */
+    int n = p->n_curve;
     double c;
     if (f > 0.0)
         c = (uvms_interp(f, force + i_up, pwm + i_up, n - i_up) - PWM_CENTER) / PWM_SPAN;
@@ -66,6 +65,120 @@ double uvms_command_from_force(const uvms_params *p, double f)
     if (f >= force[n - 1]) c = 1.0;
     if (f <= force[0]) c = -1.0;
     return uvms_clip(c, -1.0, 1.0);
+}
+
+/* thrusters._branches: i_lo = first index with force >= 0, i_up = last with force <= 0 */
+static void branches(const uvms_params *p, int *i_lo, int *i_up)
+{
+    const double *force = p->curve_force;
+    int n = p->n_curve, lo = 0, up = n - 1;
+    while (lo < n - 1 && !(force[lo] >= 0.0)) lo++;
+    while (up > 0 && !(force[up] <= 0.0)) up--;
+    *i_lo = lo;
+    *i_up = up;
+}
+
+double uvms_command_from_force(const uvms_params *p, double f)
+{
+    int i_lo, i_up;
+    branches(p, &i_lo, &i_up);
+    return command_from_force_(p, i_lo, i_up, f);
+}
+
+void uvms_commands_from_forces(const uvms_params *p, int n, const double *f, double *c)
+{
+    int i_lo, i_up;
+    branches(p, &i_lo, &i_up);
+    for (int i = 0; i < n; i++) c[i] = command_from_force_(p, i_lo, i_up, f[i]);
+}
+
+/* ------------------------------------------------------------------ allocation
+ * One pass of allocate_report: uf = W^-1 Bf^T pinv(A) tau_r with A = Bf W^-1 Bf^T (6 x 6, PSD),
+ * pinv by _sym_pinv (eigenvalues <= PINV_RTOL w_max dropped). With nf >= 6 free thrusters, a
+ * positive definite and certainly well-conditioned A has pinv(A) = A^-1: a Cholesky solve gives
+ * the same vector (up to rounding) without the eigen-decomposition. The certificate: A = L L^T
+ * with cond(A) <= trace(A) trace(A^-1) = trace(A) |L^-1|_F^2 <= SPD_COND_MAX, far below
+ * 1 / PINV_RTOL, so _sym_pinv keeps every eigenvalue. The deviation from the eigen-decomposition
+ * is ~1e-16 cond(A) relative (cond(A) <= 116 for the BlueROV2 Heavy with up to two failed
+ * thrusters, the bound <= 398). Otherwise (rank deficient or ill-conditioned A, e.g. the passes
+ * after a saturation, nf < 6) the eigen-decomposition (cyclic Jacobi) runs as before: those
+ * passes are sensitive to rounding (a least-squares problem with a large residual, compounded
+ * over the passes), and another solver there would move the forces by up to ~1e-12. */
+#define SPD_COND_MAX 1e3
+
+/* y = S^-1 b for the symmetric n x n S (n <= 6, upper triangle read) if S passes the certificate;
+ * returns 0 (y untouched) otherwise */
+static int spd_solve_certified(int n, const double (*S)[6], const double *b, double *y)
+{
+    double L[6][6], Li[6][6], z[6], tr = 0.0, tr_inv = 0.0;
+    for (int j = 0; j < n; j++) { /* S = L L^T (lower triangle of L) */
+        double d = S[j][j];
+        for (int k = 0; k < j; k++) d -= L[j][k] * L[j][k];
+        if (!(d > 0.0)) return 0;
+        L[j][j] = sqrt(d);
+        Li[j][j] = 1.0 / L[j][j];
+        for (int i = j + 1; i < n; i++) {
+            double s = S[j][i];
+            for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
+            L[i][j] = s * Li[j][j];
+        }
+        tr += S[j][j];
+    }
+    for (int j = 0; j < n; j++) { /* L^-1 (lower), column by column */
+        for (int i = j + 1; i < n; i++) {
+            double s = 0.0;
+            for (int k = j; k < i; k++) s += L[i][k] * Li[k][j];
+            Li[i][j] = -s * Li[i][i];
+        }
+    }
+    for (int i = 0; i < n; i++) { /* trace(S^-1) = |L^-1|_F^2; z = L^-1 b */
+        double s = 0.0;
+        for (int k = 0; k <= i; k++) {
+            tr_inv += Li[i][k] * Li[i][k];
+            s += Li[i][k] * b[k];
+        }
+        z[i] = s;
+    }
+    if (!(tr * tr_inv <= SPD_COND_MAX)) return 0;
+    for (int i = 0; i < n; i++) { /* y = L^-T z */
+        double s = 0.0;
+        for (int k = i; k < n; k++) s += Li[k][i] * z[k];
+        y[i] = s;
+    }
+    return 1;
+}
+
+/* uf (nf) of one pass; Bf: B's free columns (6 x nf), w_inv their inverse weights (unit: all 1) */
+static void allocate_pass(const double (*Bf)[UVMS_MAX_THRUSTERS], int nf, const double *w_inv, int unit,
+                          const double tau_r[6], double *uf)
+{
+    double A[6][6], y[6];
+    /* A = (Bf * w_inv) @ Bf.T: the upper triangle (all that is read), mirrored */
+    double Bw[6][UVMS_MAX_THRUSTERS];
+    const double (*Bl)[UVMS_MAX_THRUSTERS] = Bf;
+    if (!unit) {
+        for (int r = 0; r < 6; r++)
+            for (int j = 0; j < nf; j++) Bw[r][j] = Bf[r][j] * w_inv[j];
+        Bl = UVMS_CT(Bw);
+    }
+    for (int r = 0; r < 6; r++)
+        for (int c = r; c < 6; c++) A[r][c] = A[c][r] = uvms_dotn(Bl[r], Bf[c], nf);
+    /* y = _sym_pinv(A) @ tau_r */
+    if (nf < 6 || !spd_solve_certified(6, UVMS_C6(A), tau_r, y)) {
+        double P[6][6];
+        uvms_sym_pinv(6, A, P);
+        for (int r = 0; r < 6; r++) {
+            double s = 0.0;
+            for (int c = 0; c < 6; c++) s += P[r][c] * tau_r[c];
+            y[r] = s;
+        }
+    }
+    /* uf = w_inv * (Bf.T @ y) */
+    for (int j = 0; j < nf; j++) {
+        double s = 0.0;
+        for (int r = 0; r < 6; r++) s += Bf[r][j] * y[r];
+        uf[j] = unit ? s : w_inv[j] * s;
+    }
 }
 
 void uvms_allocate(const double B[6][UVMS_MAX_THRUSTERS], int n, const double tau[6], double f_min,
@@ -84,25 +197,23 @@ void uvms_allocate(const double B[6][UVMS_MAX_THRUSTERS], int n, const double ta
         for (int i = 0; i < n; i++)
             if (free_[i]) idx[nf++] = i;
         if (nf == 0) break;
-        for (int j = 0; j < nf; j++) w_inv[j] = 1.0 / (weights ? weights[idx[j]] : 1.0);
-        double A[6][6], P[6][6], y[6];
-        for (int r = 0; r < 6; r++)
-            for (int c = 0; c < 6; c++) {
-                double s = 0.0;
-                for (int j = 0; j < nf; j++) s += B[r][idx[j]] * w_inv[j] * B[c][idx[j]];
-                A[r][c] = s;
-            }
-        uvms_sym_pinv6(A, P);
-        for (int r = 0; r < 6; r++) {
-            double s = 0.0;
-            for (int c = 0; c < 6; c++) s += P[r][c] * tau_r[c];
-            y[r] = s;
+        /* uf = w_inv * (Bf.T @ (_sym_pinv(A) @ tau_r)); unit weights (NULL or all 1: w_inv = 1
+         * exactly) skip the products with w_inv */
+        int unit = 1;
+        for (int j = 0; j < nf; j++) {
+            w_inv[j] = 1.0 / (weights ? weights[idx[j]] : 1.0);
+            unit = unit && (w_inv[j] == 1.0);
         }
+        double Bs[6][UVMS_MAX_THRUSTERS];
+        const double (*Bf)[UVMS_MAX_THRUSTERS] = B; /* B[:, idx]: B itself when every thruster is free */
+        if (nf < n) {
+            for (int r = 0; r < 6; r++)
+                for (int j = 0; j < nf; j++) Bs[r][j] = B[r][idx[j]];
+            Bf = UVMS_CT(Bs);
+        }
+        allocate_pass(Bf, nf, w_inv, unit, tau_r, uf);
         double worst = -INFINITY;
         for (int j = 0; j < nf; j++) {
-            double s = 0.0;
-            for (int r = 0; r < 6; r++) s += B[r][idx[j]] * y[r];
-            uf[j] = w_inv[j] * s;
             double e1 = uf[j] - f_max, e2 = f_min - uf[j];
             excess[j] = (e1 > e2 || isnan(e1)) ? e1 : e2;
             if (excess[j] > worst || isnan(excess[j])) worst = excess[j];

@@ -110,7 +110,9 @@ typedef struct {
     double ee_R[3][3], ee_p[3];
 } uvms_chain;
 
-/* p must pass uvms_params_check (not re-checked here) */
+/* p must pass uvms_params_check (not re-checked here). uvms_crba and uvms_rnea rely on the links'
+ * inertia[1..m] having a rigid body's structure [[m 1, S(m c)^T], [S(m c), I_o]] (exact zeros
+ * where spatial_inertia puts them), as built here. */
 UVMS_API void uvms_chain_build(const uvms_params *p, uvms_chain *ch);
 UVMS_API void uvms_crba(const uvms_chain *ch, const double *q, double *M /* (6+m)^2 row-major */);
 /* f_ext: (m+1) x 6 wrenches (body frames) or NULL; tau: 6+m.

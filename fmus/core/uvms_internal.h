@@ -35,28 +35,133 @@ void uvms_msg_ok(char *msg, size_t msg_len);
 /* UVMS_E_NONFINITE naming `name[i]` if one of x[0..n) is NaN or inf, else 0 */
 int uvms_check_finite(const char *name, const double *x, int n, char *msg, size_t msg_len);
 int uvms_check_pitch(double theta, char *msg, size_t msg_len);
-double uvms_clip(double x, double lo, double hi); /* np.clip: min(max(x, lo), hi) */
+static inline double uvms_clip(double x, double lo, double hi) /* np.clip: min(max(x, lo), hi) */
+{
+    double v = (x < lo) ? lo : x;
+    return (v > hi) ? hi : v;
+}
 
 /* ------------------------------------------------------------------ linalg.c */
 /* LU with partial pivoting in place (stride UVMS_MAX_N), as LAPACK dgetrf */
 int uvms_lu_factor(int n, double (*A)[UVMS_MAX_N], int *piv);
 void uvms_lu_solve_(int n, const double (*LU)[UVMS_MAX_N], const int *piv, double *b);
 #define uvms_lu_solve(n, LU, piv, b) uvms_lu_solve_((n), UVMS_CN(LU), (piv), (b))
+/* the same on a row-major n x n matrix with row stride lda (A[i][j] = A[i * lda + j]) */
+int uvms_lu_factor_s(int n, double *A, int lda, int *piv);
+void uvms_lu_solve_s(int n, const double *LU, int lda, const int *piv, double *b);
+/* Cholesky A = L L^T in place (lower triangle, row stride lda) and the solve with it */
+int uvms_chol_factor_s(int n, double *A, int lda);
+void uvms_chol_solve2_s(int n, const double *L, int lda, double *b1, double *b2);
 /* Eigen-decomposition of a symmetric n x n (n <= 6) matrix by cyclic Jacobi: A = V diag(w) V^T.
  * Only the upper triangle of A is read. */
 void uvms_jacobi_eig_(int n, const double (*A)[6], double *w, double (*V)[6]);
 #define uvms_jacobi_eig(n, A, w, V) uvms_jacobi_eig_((n), UVMS_C6(A), (w), (V))
-/* pinv of a symmetric PSD matrix: eigenvalues <= PINV_RTOL * max(w_max, 0) dropped */
-void uvms_sym_pinv6_(const double (*A)[6], double (*P)[6]);
-#define uvms_sym_pinv6(A, P) uvms_sym_pinv6_(UVMS_C6(A), (P))
+/* pinv of a symmetric PSD n x n matrix (n <= 6, stored 6 x 6): eigenvalues <= PINV_RTOL *
+ * max(w_max, 0) dropped */
+void uvms_sym_pinv_(int n, const double (*A)[6], double (*P)[6]);
+#define uvms_sym_pinv(n, A, P) uvms_sym_pinv_((n), UVMS_C6(A), (P))
 
-void uvms_cross(const double a[3], const double b[3], double out[3]);
-double uvms_dot3(const double a[3], const double b[3]);
+/* 3-vector and 3 x 3 helpers, inline (they sit in every inner loop of the rigid-body code) */
+static inline void uvms_cross(const double a[3], const double b[3], double out[3])
+{
+    double x = a[1] * b[2] - a[2] * b[1];
+    double y = a[2] * b[0] - a[0] * b[2];
+    double z = a[0] * b[1] - a[1] * b[0];
+    out[0] = x;
+    out[1] = y;
+    out[2] = z;
+}
+
+static inline double uvms_dot3(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+/* out = a + b, a - b, s a, y + s x (elementwise; out may alias an input) */
+static inline void uvms_add3(const double a[3], const double b[3], double out[3])
+{
+    double x = a[0] + b[0], y = a[1] + b[1], z = a[2] + b[2];
+    out[0] = x;
+    out[1] = y;
+    out[2] = z;
+}
+
+static inline void uvms_sub3(const double a[3], const double b[3], double out[3])
+{
+    double x = a[0] - b[0], y = a[1] - b[1], z = a[2] - b[2];
+    out[0] = x;
+    out[1] = y;
+    out[2] = z;
+}
+
+static inline void uvms_scale3(double s, const double a[3], double out[3])
+{
+    double x = a[0] * s, y = a[1] * s, z = a[2] * s;
+    out[0] = x;
+    out[1] = y;
+    out[2] = z;
+}
+
+static inline void uvms_axpy3(double s, const double x[3], const double y[3], double out[3])
+{
+    double u = y[0] + x[0] * s, v = y[1] + x[1] * s, w = y[2] + x[2] * s;
+    out[0] = u;
+    out[1] = v;
+    out[2] = w;
+}
+
 double uvms_norm3(const double a[3]);
-void uvms_mat3_mul_(const double (*A)[3], const double (*B)[3], double (*C)[3]); /* C = A B */
+
+/* sum_j a[j] b[j], j = 0..n-1 summed in order (the plain loop's value), unrolled by four */
+static inline double uvms_dotn(const double *a, const double *b, int n)
+{
+    double s = 0.0;
+    int j = 0;
+    for (; j + 4 <= n; j += 4) {
+        s += a[j] * b[j];
+        s += a[j + 1] * b[j + 1];
+        s += a[j + 2] * b[j + 2];
+        s += a[j + 3] * b[j + 3];
+    }
+    for (; j < n; j++) s += a[j] * b[j];
+    return s;
+}
+
+static inline void uvms_mat3_mul_(const double (*A)[3], const double (*B)[3], double (*C)[3]) /* C = A B */
+{
+    /* written out (the loop form is not unrolled at -O2); C may alias A or B */
+    double c00 = A[0][0] * B[0][0] + A[0][1] * B[1][0] + A[0][2] * B[2][0];
+    double c01 = A[0][0] * B[0][1] + A[0][1] * B[1][1] + A[0][2] * B[2][1];
+    double c02 = A[0][0] * B[0][2] + A[0][1] * B[1][2] + A[0][2] * B[2][2];
+    double c10 = A[1][0] * B[0][0] + A[1][1] * B[1][0] + A[1][2] * B[2][0];
+    double c11 = A[1][0] * B[0][1] + A[1][1] * B[1][1] + A[1][2] * B[2][1];
+    double c12 = A[1][0] * B[0][2] + A[1][1] * B[1][2] + A[1][2] * B[2][2];
+    double c20 = A[2][0] * B[0][0] + A[2][1] * B[1][0] + A[2][2] * B[2][0];
+    double c21 = A[2][0] * B[0][1] + A[2][1] * B[1][1] + A[2][2] * B[2][1];
+    double c22 = A[2][0] * B[0][2] + A[2][1] * B[1][2] + A[2][2] * B[2][2];
+    C[0][0] = c00; C[0][1] = c01; C[0][2] = c02;
+    C[1][0] = c10; C[1][1] = c11; C[1][2] = c12;
+    C[2][0] = c20; C[2][1] = c21; C[2][2] = c22;
+}
+
+static inline void uvms_mat3_vec_(const double (*A)[3], const double x[3], double y[3]) /* y = A x */
+{
+    double t0 = A[0][0] * x[0] + A[0][1] * x[1] + A[0][2] * x[2];
+    double t1 = A[1][0] * x[0] + A[1][1] * x[1] + A[1][2] * x[2];
+    double t2 = A[2][0] * x[0] + A[2][1] * x[1] + A[2][2] * x[2];
+    y[0] = t0;
+    y[1] = t1;
+    y[2] = t2;
+}
+
+static inline void uvms_mat3_tvec_(const double (*A)[3], const double x[3], double y[3]) /* y = A^T x */
+{
+    double t0 = A[0][0] * x[0] + A[1][0] * x[1] + A[2][0] * x[2];
+    double t1 = A[0][1] * x[0] + A[1][1] * x[1] + A[2][1] * x[2];
+    double t2 = A[0][2] * x[0] + A[1][2] * x[1] + A[2][2] * x[2];
+    y[0] = t0;
+    y[1] = t1;
+    y[2] = t2;
+}
+
 void uvms_mat3_mul_tn_(const double (*A)[3], const double (*B)[3], double (*C)[3]); /* A^T B */
-void uvms_mat3_vec_(const double (*A)[3], const double x[3], double y[3]);  /* y = A x */
-void uvms_mat3_tvec_(const double (*A)[3], const double x[3], double y[3]); /* y = A^T x */
 #define uvms_mat3_mul(A, B, C) uvms_mat3_mul_(UVMS_C3(A), UVMS_C3(B), (C))
 #define uvms_mat3_mul_tn(A, B, C) uvms_mat3_mul_tn_(UVMS_C3(A), UVMS_C3(B), (C))
 #define uvms_mat3_vec(A, x, y) uvms_mat3_vec_(UVMS_C3(A), (x), (y))
@@ -122,9 +227,38 @@ void uvms_hydrostatic_wrenches_(const uvms_chain *ch, const double (*R_nb)[3], c
                                 double g, double rho, double (*w)[6]);
 #define uvms_hydrostatic_wrenches(ch, R_nb, ps, g, rho, w) \
     uvms_hydrostatic_wrenches_((ch), UVMS_C3(R_nb), (ps), (g), (rho), (w))
+void uvms_hydrostatic_wrenches_tf_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_tf *tf,
+                                   double g, double rho, double (*w)[6]);
+#define uvms_hydrostatic_wrenches_tf(ch, R_nb, tf, g, rho, w) \
+    uvms_hydrostatic_wrenches_tf_((ch), UVMS_C3(R_nb), (tf), (g), (rho), (w))
 void uvms_cross_force(const double v[6], const double f[6], double out[6]);
+/* the two diagonal blocks of uvms_crba_tf's M: Mv = M[0:6, 0:6], Mq = M[6:, 6:] (row stride
+ * UVMS_MAX_JOINTS); the vehicle-arm coupling M[0:6, 6:] is not computed */
+void uvms_crba_blocks(const uvms_chain *ch, const uvms_tf *tf, double (*Mv)[6], double (*Mq)[UVMS_MAX_JOINTS]);
+/* uvms_rnea_tf with nu = qd = a0 = qdd = 0 (the generalised forces of the wrenches f_ext alone) */
+void uvms_rnea_static_(const uvms_chain *ch, const uvms_tf *tf, const double (*f_ext)[6], double *tau);
+#define uvms_rnea_static(ch, tf, f_ext, tau) uvms_rnea_static_((ch), (tf), UVMS_C6(f_ext), (tau))
+/* uvms_rnea_tf with a0 = qdd = 0 (the velocity bias, minus the wrenches f_ext, which may be NULL) */
+void uvms_rnea_bias_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, const double *qd,
+                     const double (*f_ext)[6], double *tau);
+#define uvms_rnea_bias(ch, tf, nu, qd, f_ext, tau) uvms_rnea_bias_((ch), (tf), (nu), (qd), UVMS_C6(f_ext), (tau))
+
+/* ------------------------------------------------------------------ nominal.c */
+/* NominalModel.task in blocks: M = blockdiag(Mv, Mq) (exactly: M_b and J_k are block diagonal) */
+typedef struct {
+    double Mv[6][6];                                  /* M[0:6, 0:6] */
+    double Mq[UVMS_MAX_JOINTS][UVMS_MAX_JOINTS];      /* M[6:, 6:] */
+    double f[UVMS_MAX_N], G[UVMS_MAX_N]; /* G: only with want_G */
+} uvms_task_blocks;
+/* uvms_nominal_task without the input checks and without J, J_inv; att = uvms_attitude_of(xi).
+ * want_G = 0: G is not computed (the observer laws do not use it) and h_b takes one RNEA pass
+ * with the hydrostatic wrenches as external forces instead of two (equal up to rounding). */
+void uvms_nominal_task_blocks(const uvms_nominal *nm, const double *xi, const double *xidot,
+                              const uvms_attitude *att, int want_G, uvms_task_blocks *t);
 
 /* ------------------------------------------------------------------ thrusters.c */
 double uvms_interp(double x, const double *xp, const double *fp, int n); /* np.interp */
+/* c[i] = uvms_command_from_force(p, f[i]), i < n */
+void uvms_commands_from_forces(const uvms_params *p, int n, const double *f, double *c);
 
 #endif
