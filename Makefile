@@ -21,6 +21,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_numpy_reference.py
+	$(BIN)/python benchmarks/bench_c_core.py
 	$(BIN)/python benchmarks/bench_cosim.py
 
 clean:
