@@ -76,9 +76,15 @@ def ee_convergence(run: RunResult) -> dict[str, float]:
     ok = np.all(np.isfinite(run.ee_d), axis=1)
     en = np.where(ok, np.linalg.norm(run.ee - run.ee_d, axis=1), np.nan)
     end = run.t[-1]
-    last = float(np.nanmean(en[_win(run, end - 5.0, end)]))
-    mid = float(np.nanmean(en[_win(run, 20.0, 30.0)]))
+    last = _nanmean(en[_win(run, end - 5.0, end)])
+    mid = _nanmean(en[_win(run, 20.0, 30.0)])
     return {"ee_last5": last, "ee_mid": mid, "ratio": last / mid if mid > 0 else math.nan}
+
+
+def _nanmean(x) -> float:
+    """Mean of the finite values; NaN when there are none (a run shorter than the window)."""
+    x = np.asarray(x)[np.isfinite(x)]
+    return float(np.mean(x)) if x.size else math.nan
 
 
 def _deg(x):
