@@ -131,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--step", type=float, default=None, help="communication step in the SSD (s)")
     p.add_argument("--fmus", type=Path, default=None, help="folder of `uvms build` (default build/fmus)")
     p.add_argument("--out", type=Path, default=None, help="the .ssp file (default build/ssp/<name>.ssp)")
+    p = sub.add_parser("gateway", help="run the bus gateway (gateway/example.toml, docs/gateway.md)")
+    p.add_argument("--config", required=True, type=Path, help="gateway TOML file")
+    p.add_argument("--cycles", type=int, default=None, help="stop after this many cycles (tests)")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "scenarios":
@@ -199,6 +202,21 @@ def main(argv: list[str] | None = None) -> int:
             out = args.out or Path("build/ssp") / f"{name}.ssp"
             path = write_ssp(out, sc, args.controller, gains, fmu_dir=args.fmus, step=args.step)
             print(f"SSP: {path}")
+        elif args.cmd == "gateway":
+            from gateway.config import load_config
+            from gateway.loop import Gateway
+
+            gw = Gateway(load_config(args.config))
+            gw.configure()
+            print(f"uvms gateway: configured from {args.config}; waiting for sensors and an arm "
+                  f"command (Ctrl-C stops)", flush=True)
+            try:
+                gw.run(cycles=args.cycles)
+            except KeyboardInterrupt:
+                pass
+            finally:
+                gw.shutdown()
+            print(f"uvms gateway: stopped, state {gw.state.name if hasattr(gw.state, 'name') else gw.state}")
     except UVMSError as exc:
         print(f"uvms: error: {exc}", file=sys.stderr)
         return 2
