@@ -86,6 +86,8 @@ def run(sc: Scenario, controller: str, gains: Gains | None = None, duration: flo
     log = {k: [] for k in ("t", "xi", "xi_d", "xidot", "xidot_d", "e", "thrust", "esc", "tau_q",
                            "d_hat", "d_true", "ee", "ee_d")}
     noise = sc.sensors
+    # without sensor noise the controller's model was evaluated at the true state: reuse it
+    noiseless = not (noise.eta.any() or noise.nu.any() or noise.q or noise.qdot)
     for k in range(n_steps + 1):
         t = k * sc.dt
         # events due by now
@@ -102,7 +104,7 @@ def run(sc: Scenario, controller: str, gains: Gains | None = None, duration: flo
                 alloc.set_failed(i)
                 pending_detect.remove((td, i))
 
-        ref = planner.step(t, sc.dt) if hasattr(planner, "step") else planner.reference(t)
+        ref = planner.step(t, sc.dt)  # both planners step in time order
         meas = Measurement(plant.eta + noise.eta * rng.standard_normal(6),
                            plant.nu + noise.nu * rng.standard_normal(6),
                            plant.q + noise.q * rng.standard_normal(m),
@@ -126,7 +128,6 @@ def run(sc: Scenario, controller: str, gains: Gains | None = None, duration: flo
             if failed.any():
                 plant.c_act = np.where(failed, 0.0, plant.c_act)
         if k % sc.log_every == 0:
-            noiseless = not (noise.eta.any() or noise.nu.any() or noise.q or noise.qdot)
             task = ctrl.last_task if noiseless else nominal.task(xi, xidot)
             d_true = lumped_disturbance(task, xiddot, task.J_inv.T @ out.tau_b)
             e = ref.xi_d - xi
