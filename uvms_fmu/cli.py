@@ -17,6 +17,7 @@ User errors (bad files, unknown names, impossible states) print one line and exi
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 from pathlib import Path
@@ -24,6 +25,8 @@ from pathlib import Path
 from .errors import UVMSError
 
 DEMO_SCENARIOS = ("exp1_heading", "exp2_end_effector")
+# Modules with a ``register(subparsers) -> {command: handler(args) -> exit status}`` function.
+PLUGINS: tuple[str, ...] = ()
 
 
 def _controllers(arg: str | None) -> list[str]:
@@ -134,9 +137,15 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("gateway", help="run the bus gateway (gateway/example.toml, docs/gateway.md)")
     p.add_argument("--config", required=True, type=Path, help="gateway TOML file")
     p.add_argument("--cycles", type=int, default=None, help="stop after this many cycles (tests)")
+    handlers = {}
+    for module in PLUGINS:  # subcommands that live with their feature: register(sub) -> {name: run(args)}
+        handlers.update(importlib.import_module(module).register(sub))
     args = ap.parse_args(argv)
     try:
-        if args.cmd == "scenarios":
+        if args.cmd in handlers:
+            rc = handlers[args.cmd](args)
+            return int(rc or 0)
+        elif args.cmd == "scenarios":
             from .scenario import list_scenarios, load_scenario
 
             for name in list_scenarios():
