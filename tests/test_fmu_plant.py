@@ -132,6 +132,38 @@ def test_plant_state_save_restore_includes_the_random_generators(fmus, version):
 
 
 @pytest.mark.parametrize("version", (2, 3))
+def test_accelerations_are_those_of_the_last_step(fmus, version):
+    """nudot / qddot are computed when first read (the FMU skips that evaluation for masters that never
+    read them): the values are the dynamics at the step's end with that step's inputs, whatever was set
+    since, and survive a state save / restore taken before they were read."""
+    s = Slave(str(fmus["UVMSPlant", version]))
+    try:
+        s.initialize({"dt_internal": 0.005})
+        model = PlantModel(PARAMS)
+        plant = Plant(model, np.zeros(6), PARAMS.arm.home)
+        rng = np.random.default_rng(7)
+        esc, tau_q = rng.uniform(-0.5, 0.5, NT), rng.uniform(-1.5, 1.5, M)
+        s.set_vector("esc", esc)
+        s.set_vector("tau_q", tau_q)
+        s.step(0.0, DT)
+        plant.step(0.005, esc, tau_q, np.zeros(3))
+        plant.step(0.005, esc, tau_q, np.zeros(3))
+        state = s.get_state()  # before the accelerations were read
+        s.set_vector("tau_q", -3 * tau_q)  # inputs of the next step: must not change these outputs
+        acc = np.concatenate((s.vector("nudot"), s.vector("qddot")))
+        out = model.dynamics(plant.eta, plant.q, plant.nu, plant.qd, plant.c_act, tau_q, np.zeros(3))
+        assert _rel(acc, out.zetadot) < 1e-8
+        other = model.dynamics(plant.eta, plant.q, plant.nu, plant.qd, plant.c_act, -3 * tau_q, np.zeros(3))
+        assert _rel(acc, other.zetadot) > 1e-3  # the test can tell the two apart
+        assert np.array_equal(np.concatenate((s.vector("nudot"), s.vector("qddot"))), acc)
+        s.set_state(state)
+        assert np.array_equal(np.concatenate((s.vector("nudot"), s.vector("qddot"))), acc)
+        s.free_state(state)
+    finally:
+        s.free()
+
+
+@pytest.mark.parametrize("version", (2, 3))
 def test_plant_refusals(fmus, version):
     path = str(fmus["UVMSPlant", version])
     for params, text in (({"vehicle.mass": -13.5}, "'vehicle.mass' = -13.5: expected > 0"),

@@ -67,36 +67,65 @@ static void current_bounds(const plant_current *p, double mean[3], double lo[3],
     hi[0] = p->speed_max, hi[1] = p->angle_bound, hi[2] = p->angle_bound;
 }
 
-/* every output from the true state at the current time (dynamics with the inputs held) */
+/* every output from the true state at the current time, except the accelerations (nudot, qddot:
+ * a full evaluation of the dynamics, computed when read: model_refresh) */
 static FmuStatus outputs(ModelData *d, ModelCore *c, char *msg, size_t msg_len)
 {
     const int m = MODEL_M, nt = MODEL_N_THR;
     plant_outputs *y = &d->y;
-    double zetadot[UVMS_MAX_N], thrust[UVMS_MAX_THRUSTERS], xi[UVMS_MAX_N];
+    double xi[UVMS_MAX_N];
+    (void)msg, (void)msg_len;
     uvms_current_ned(c->cur[0], c->cur[1], c->cur[2], y->v_c);
-    if (uvms_plant_dynamics(&c->pm, &c->x, d->u.tau_q, y->v_c, zetadot, thrust, msg, msg_len))
-        return FMU_ERROR;
-    for (int i = 0; i < nt; i++) y->thrust[i] = thrust[i];
+    for (int i = 0; i < nt; i++) y->thrust[i] = uvms_force_from_command(&c->pm.p, c->x.c_act[i]);
     for (int k = 0; k < 6; k++) {
         y->tau_thr[k] = 0.0;
-        for (int i = 0; i < nt; i++) y->tau_thr[k] += c->pm.B[k][i] * thrust[i];
-        y->nudot[k] = zetadot[k];
+        for (int i = 0; i < nt; i++) y->tau_thr[k] += c->pm.B[k][i] * y->thrust[i];
         y->eta_true[k] = c->x.eta[k];
         y->nu_true[k] = c->x.nu[k];
         xi[k] = c->x.eta[k];
     }
     for (int j = 0; j < m; j++) {
-        y->qddot[j] = zetadot[6 + j];
         y->q_true[j] = c->x.q[j];
         y->qdot_true[j] = c->x.qd[j];
         xi[6 + j] = c->x.q[j];
     }
     uvms_ee_position_ned(&c->pm.chain, xi, y->ee);
-    /* measurement noise: always the same number of draws, in the order eta, nu, q, qdot */
-    for (int k = 0; k < 6; k++) y->eta[k] = y->eta_true[k] + d->noise.eta[k] * rng_normal(&c->rng_noise);
-    for (int k = 0; k < 6; k++) y->nu[k] = y->nu_true[k] + d->noise.nu[k] * rng_normal(&c->rng_noise);
-    for (int j = 0; j < m; j++) y->q[j] = y->q_true[j] + d->noise.q * rng_normal(&c->rng_noise);
-    for (int j = 0; j < m; j++) y->qdot[j] = y->qdot_true[j] + d->noise.qdot * rng_normal(&c->rng_noise);
+    /* measurement noise: always the same number of draws, in the order eta, nu, q, qdot (none at
+     * all when every standard deviation is 0: the stream is then never used) */
+    int noisy = d->noise.q != 0.0 || d->noise.qdot != 0.0;
+    for (int k = 0; k < 6; k++) noisy |= d->noise.eta[k] != 0.0 || d->noise.nu[k] != 0.0;
+    if (!noisy) {
+        memcpy(y->eta, y->eta_true, sizeof y->eta);
+        memcpy(y->nu, y->nu_true, sizeof y->nu);
+        memcpy(y->q, y->q_true, sizeof y->q);
+        memcpy(y->qdot, y->qdot_true, sizeof y->qdot);
+    } else {
+        for (int k = 0; k < 6; k++) y->eta[k] = y->eta_true[k] + d->noise.eta[k] * rng_normal(&c->rng_noise);
+        for (int k = 0; k < 6; k++) y->nu[k] = y->nu_true[k] + d->noise.nu[k] * rng_normal(&c->rng_noise);
+        for (int j = 0; j < m; j++) y->q[j] = y->q_true[j] + d->noise.q * rng_normal(&c->rng_noise);
+        for (int j = 0; j < m; j++) y->qdot[j] = y->qdot_true[j] + d->noise.qdot * rng_normal(&c->rng_noise);
+    }
+    memcpy(c->tau_q_held, d->u.tau_q, sizeof c->tau_q_held);
+    c->accel_stale = 1;
+    return FMU_OK;
+}
+
+int model_output_stale(const ModelCore *c, unsigned vr)
+{
+    return c->accel_stale && vr >= VR_nudot_FIRST && vr < VR_qddot_FIRST + N_qddot;
+}
+
+/* nudot, qddot: the dynamics at the current state with the inputs of the last step held (as if
+ * computed at the end of that step: inputs set since do not change them) */
+FmuStatus model_refresh(ModelData *d, ModelCore *c, char *msg, size_t msg_len)
+{
+    double zetadot[UVMS_MAX_N], thrust[UVMS_MAX_THRUSTERS];
+    plant_outputs *y = &d->y;
+    if (uvms_plant_dynamics(&c->pm, &c->x, c->tau_q_held, y->v_c, zetadot, thrust, msg, msg_len))
+        return FMU_ERROR;
+    for (int k = 0; k < 6; k++) y->nudot[k] = zetadot[k];
+    for (int j = 0; j < MODEL_M; j++) y->qddot[j] = zetadot[6 + j];
+    c->accel_stale = 0;
     return FMU_OK;
 }
 

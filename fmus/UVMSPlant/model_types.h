@@ -46,6 +46,10 @@ typedef struct {
     uvms_plant_state x;  /* the true state */
     double cur[3];       /* current state (Vc m/s, alpha_c rad, beta_c rad) */
     plant_rng rng_current, rng_noise;
+    int accel_stale;     /* nudot, qddot not yet computed at the current time (model_refresh) */
+    double tau_q_held[UVMS_MAX_JOINTS]; /* the joint torques of the last step, for model_refresh */
 } ModelCore;
+
+#define MODEL_LAZY_OUTPUTS 1
 
 #endif

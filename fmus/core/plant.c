@@ -63,17 +63,15 @@ static void link_drag(const uvms_plant_model *pm, const double (*vs)[6], const d
 }
 
 /* PlantModel.bias with nudot_c = None (current constant in NED) */
-static void bias(const uvms_plant_model *pm, const uvms_tf *tf, const double *eta, const double *nu,
+static void bias(const uvms_plant_model *pm, const uvms_tf *tf, const double (*R_nb)[3], const double *nu,
                  const double *qd, const double v_c[3], double *h)
 {
     const uvms_chain *ch = &pm->chain;
     const uvms_plant_switches *sw = &pm->sw;
     int m = ch->m;
     uvms_poses ps;
-    uvms_mat3 R_nb;
     double f_ext[UVMS_MAX_JOINTS + 1][6], w[UVMS_MAX_JOINTS + 1][6];
     uvms_body_poses(ch, tf, &ps);
-    uvms_rot_rpy(eta + 3, R_nb);
     memset(f_ext, 0, sizeof f_ext);
     if (sw->hydrostatics) {
         uvms_hydrostatic_wrenches(ch, R_nb, &ps, pm->p.g, pm->p.rho, w);
@@ -83,7 +81,7 @@ static void bias(const uvms_plant_model *pm, const uvms_tf *tf, const double *et
     if (sw->damping) {
         double vs[UVMS_MAX_JOINTS + 1][6];
         uvms_velocities(ch, tf, nu, qd, vs);
-        link_drag(pm, UVMS_C6(vs), UVMS_C3(R_nb), &ps, v_c, w);
+        link_drag(pm, UVMS_C6(vs), R_nb, &ps, v_c, w);
         for (int b = 0; b <= m; b++)
             for (int k = 0; k < 6; k++) f_ext[b][k] = f_ext[b][k] + w[b][k];
     }
@@ -115,7 +113,7 @@ static void bias(const uvms_plant_model *pm, const uvms_tf *tf, const double *et
 }
 
 /* PlantModel.dynamics without input checks */
-static int dynamics(const uvms_plant_model *pm, const double *eta, const double *q, const double *nu,
+static int dynamics(const uvms_plant_model *pm, const double (*R_nb)[3], const double *q, const double *nu,
                     const double *qd, const double *c_act, const double *tau_q, const double v_c[3],
                     double *zetadot, double *thrust)
 {
@@ -134,10 +132,18 @@ static int dynamics(const uvms_plant_model *pm, const double *eta, const double 
     }
     uvms_joint_transforms(&pm->chain, q, &tf);
     mass_matrix(pm, &tf, M);
-    bias(pm, &tf, eta, nu, qd, v_c, hb);
+    bias(pm, &tf, R_nb, nu, qd, v_c, hb);
     for (int i = 0; i < n; i++) rhs[i] = rhs[i] - hb[i];
-    if (uvms_lu_factor(n, M, piv)) return UVMS_E_SINGULAR;
-    uvms_lu_solve(n, M, piv, rhs);
+    /* zetadot = M^-1 rhs (np.linalg.solve): M is symmetric positive definite, so by its Cholesky
+     * factor; by LU (as LAPACK's dgesv) should it not factor numerically */
+    double L[UVMS_MAX_N][UVMS_MAX_N];
+    memcpy(L, M, sizeof L);
+    if (uvms_chol_factor_s(n, &L[0][0], UVMS_MAX_N) == UVMS_OK) {
+        uvms_chol_solve_s(n, &L[0][0], UVMS_MAX_N, rhs);
+    } else {
+        if (uvms_lu_factor(n, M, piv)) return UVMS_E_SINGULAR;
+        uvms_lu_solve(n, M, piv, rhs);
+    }
     for (int i = 0; i < n; i++) zetadot[i] = rhs[i];
     if (thrust)
         for (int i = 0; i < nt; i++) thrust[i] = f[i];
@@ -167,7 +173,9 @@ int uvms_plant_dynamics(const uvms_plant_model *pm, const uvms_plant_state *x, c
     if ((rc = check_state(pm, x, msg, msg_len))) return rc;
     if ((rc = uvms_check_finite("tau_q", tau_q, pm->chain.m, msg, msg_len))) return rc;
     if ((rc = uvms_check_finite("v_c_ned", vc, 3, msg, msg_len))) return rc;
-    if (dynamics(pm, x->eta, x->q, x->nu, x->qd, x->c_act, tau_q, vc, zetadot, thrust))
+    uvms_mat3 R_nb;
+    uvms_rot_rpy(x->eta + 3, R_nb);
+    if (dynamics(pm, UVMS_C3(R_nb), x->q, x->nu, x->qd, x->c_act, tau_q, vc, zetadot, thrust))
         return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "plant mass matrix M(q): singular");
     return uvms_check_finite("zetadot", zetadot, n, msg, msg_len);
 }
@@ -183,9 +191,9 @@ static int derivative(const uvms_plant_model *pm, const double *X, const double 
     uvms_mat3 R, T;
     int rc = uvms_check_pitch(eta[4], msg, msg_len);
     if (rc) return rc;
-    if (dynamics(pm, eta, q, nu, qd, c_act, tau_q, v_c, Xd + 6 + m, NULL))
-        return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "plant mass matrix M(q): singular");
     uvms_rot_rpy(eta + 3, R);
+    if (dynamics(pm, UVMS_C3(R), q, nu, qd, c_act, tau_q, v_c, Xd + 6 + m, NULL))
+        return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "plant mass matrix M(q): singular");
     uvms_T_theta(eta[3], eta[4], T);
     uvms_mat3_vec(R, nu, Xd);
     uvms_mat3_vec(T, nu + 3, Xd + 3);
@@ -244,7 +252,9 @@ int uvms_plant_trim(const uvms_plant_model *pm, const double eta[6], const doubl
     if ((rc = uvms_check_finite("q", q, m, msg, msg_len))) return rc;
     if ((rc = uvms_check_finite("v_c_ned", vc, 3, msg, msg_len))) return rc;
     uvms_joint_transforms(&pm->chain, q, &tf);
-    bias(pm, &tf, eta, zero6, zerom, vc, h);
+    uvms_mat3 R_nb;
+    uvms_rot_rpy(eta + 3, R_nb);
+    bias(pm, &tf, UVMS_C3(R_nb), zero6, zerom, vc, h);
     uvms_allocate(UVMS_CT(pm->B), nt, h, pm->p.curve_force[0], pm->p.curve_force[pm->p.n_curve - 1], NULL,
                   NULL, f);
     for (int i = 0; i < nt; i++) c_out[i] = uvms_command_from_force(&pm->p, f[i]);

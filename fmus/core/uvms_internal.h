@@ -52,6 +52,7 @@ void uvms_lu_solve_s(int n, const double *LU, int lda, const int *piv, double *b
 /* Cholesky A = L L^T in place (lower triangle, row stride lda) and the solve with it */
 int uvms_chol_factor_s(int n, double *A, int lda);
 void uvms_chol_solve2_s(int n, const double *L, int lda, double *b1, double *b2);
+void uvms_chol_solve_s(int n, const double *L, int lda, double *b);
 /* Eigen-decomposition of a symmetric n x n (n <= 6) matrix by cyclic Jacobi: A = V diag(w) V^T.
  * Only the upper triangle of A is read. */
 void uvms_jacobi_eig_(int n, const double (*A)[6], double *w, double (*V)[6]);

@@ -197,12 +197,14 @@ static FmuStatus check_parameters(FmuInstance *inst)
     return FMU_OK;
 }
 
+/* every Real input (or output) finite; where(): the context of the message, formatted on failure only */
 static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const char *where)
 {
-    for (unsigned vr = 0; vr < N_VARIABLES; vr++) {
-        const FmuVar *v = &fmu_vars[vr];
-        if (v->type != FMU_REAL || v->causality != causality) continue;
-        double x = *real_at(&inst->s.d, vr);
+    const unsigned *vrs = causality == FMU_INPUT ? fmu_real_inputs : fmu_real_outputs;
+    unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
+    for (unsigned i = 0; i < n; i++) {
+        const FmuVar *v = &fmu_vars[vrs[i]];
+        double x = *real_at(&inst->s.d, vrs[i]);
         if (!isfinite(x))
             return fail(inst, "%s: %s '%s' = %g: expected a finite number", where,
                         causality_names[causality], v->name, x);
@@ -232,23 +234,41 @@ FmuStatus fmu_exit_initialization(FmuInstance *inst)
     return st;
 }
 
+static int all_finite(FmuInstance *inst, FmuCausality causality)
+{
+    const unsigned *vrs = causality == FMU_INPUT ? fmu_real_inputs : fmu_real_outputs;
+    unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
+    double acc = 0.0;
+    for (unsigned i = 0; i < n; i++) acc += 0.0 * *real_at(&inst->s.d, vrs[i]); /* NaN if any is NaN or inf */
+    return acc == 0.0;
+}
+
+static const char *step_where(char *buf, size_t len, double t)
+{
+    if (!buf[0]) snprintf(buf, len, "DoStep at t = %.17g", t);
+    return buf;
+}
+
 FmuStatus fmu_do_step(FmuInstance *inst, double t, double dt)
 {
     FmuStatus st = FMU_OK;
     char where[96];
-    snprintf(where, sizeof where, "DoStep at t = %.17g", t);
+    where[0] = '\0';
     if (!isfinite(t))
         st = fail(inst, "DoStep: currentCommunicationPoint = %g: expected a finite number", t);
     else if (!(dt > 0) || !isfinite(dt))
         st = fail(inst, "%s: communicationStepSize = %g: expected a finite number > 0", where, dt);
-    if (st == FMU_OK) st = check_finite(inst, FMU_INPUT, where);
+    if (st == FMU_OK && !all_finite(inst, FMU_INPUT))
+        st = check_finite(inst, FMU_INPUT, step_where(where, sizeof where, t));
     if (st == FMU_OK) {
         inst->msg[0] = '\0';
         inst->s.d.time = t;
-        st = report(inst, model_step(&inst->s.d, &inst->s.core, t, dt, inst->msg, sizeof inst->msg),
-                    where, inst->msg);
+        FmuStatus ms = model_step(&inst->s.d, &inst->s.core, t, dt, inst->msg, sizeof inst->msg);
+        if (ms != FMU_OK || inst->msg[0])
+            st = report(inst, ms, step_where(where, sizeof where, t), inst->msg);
     }
-    if (st < FMU_ERROR) st = fmu_worst(st, check_finite(inst, FMU_OUTPUT, where));
+    if (st < FMU_ERROR && !all_finite(inst, FMU_OUTPUT))
+        st = fmu_worst(st, check_finite(inst, FMU_OUTPUT, step_where(where, sizeof where, t)));
     if (st >= FMU_ERROR) {
         inst->s.state = FMU_ST_ERROR;
         return st;
@@ -306,6 +326,19 @@ static FmuStatus settable(FmuInstance *inst, const char *fn, unsigned vr)
 FmuStatus fmu_get_real(FmuInstance *inst, unsigned vr, double *value)
 {
     FmuStatus st = lookup(inst, "GetReal", vr, FMU_REAL);
+#ifdef MODEL_LAZY_OUTPUTS
+    if (st == FMU_OK && model_output_stale(&inst->s.core, vr)) {
+        char where[96];
+        inst->msg[0] = '\0';
+        snprintf(where, sizeof where, "GetReal '%s' at t = %.17g", fmu_vars[vr].name, inst->s.d.time);
+        st = report(inst, model_refresh(&inst->s.d, &inst->s.core, inst->msg, sizeof inst->msg), where,
+                    inst->msg);
+        if (st >= FMU_ERROR) {
+            inst->s.state = FMU_ST_ERROR;
+            return st;
+        }
+    }
+#endif
     if (st == FMU_OK) *value = *real_at(&inst->s.d, vr);
     return st;
 }

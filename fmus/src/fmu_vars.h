@@ -6,7 +6,7 @@
  *   config.h      MODEL_IDENTIFIER, INSTANTIATION_TOKEN, VR_* macros, the plain ModelData struct
  *                 (every variable, no pointers: saving a state is a copy)
  *   model_vars.c  fmu_vars[] (name, type, causality, variability, rule and offset of every value
- *                 reference; vr == index) and fmu_start_values()
+ *                 reference; vr == index), the Real input / output index lists and fmu_start_values()
  * Generated files are build products, never edited or committed.
  */
 #ifndef FMU_VARS_H
@@ -36,6 +36,9 @@ typedef struct {
 } FmuVar;
 
 extern const FmuVar fmu_vars[N_VARIABLES];
+/* value references of the Real inputs / outputs (in table order) and how many there are */
+extern const unsigned fmu_real_inputs[], fmu_real_inputs_count;
+extern const unsigned fmu_real_outputs[], fmu_real_outputs_count;
 
 /* memset 0, then the start value of every variable that has one (and the structural sizes) */
 void fmu_start_values(ModelData *d);

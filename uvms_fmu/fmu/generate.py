@@ -226,7 +226,13 @@ def model_vars_c(t: FMUTable) -> str:
     for v in t.variables:
         L.append(f"    /* {v.vr} */ {{{_c_str(v.name)}, {_C_TYPE[v.type]}, {_C_CAUS[v.causality]}, "
                  f"{_C_VARI[v.variability]}, {_C_RULE[v.rule]}, offsetof(ModelData, {v.c_field})}},")
-    L += ["};", "", "void fmu_start_values(ModelData *d)", "{", "    memset(d, 0, sizeof *d);"]
+    L += ["};", ""]
+    # the Real inputs and outputs, checked for finiteness around every doStep
+    for caus, arr in (("input", "fmu_real_inputs"), ("output", "fmu_real_outputs")):
+        vrs = [v.vr for v in t.variables if v.type == "Real" and v.causality == caus]
+        L.append(f"const unsigned {arr}[{len(vrs) or 1}] = {{{', '.join(map(str, vrs or [0]))}}};")
+        L.append(f"const unsigned {arr}_count = {len(vrs)};")
+    L += ["", "void fmu_start_values(ModelData *d)", "{", "    memset(d, 0, sizeof *d);"]
     for v in t.variables:
         if v.start is None:
             continue
