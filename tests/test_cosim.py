@@ -117,10 +117,38 @@ def test_d_true_can_be_skipped(fmu_dir):
     assert got.meta["timing"]["steps"] == 20
 
 
-def test_payload_event_is_refused_naming_the_event(fmu_dir):
-    sc = load_scenario("payload_pickup")
-    with pytest.raises(UVMSError, match=r"event 'payload' \(t = 10 s, mass = 0.5 kg\).*payload_mass"):
-        cosim.run(sc, "dob", duration=1.0, fmu_dir=fmu_dir)
+def test_payload_pickup_matches_numpy(fmu_dir):
+    """A payload event sets the plant's tunable payload_mass at its communication point, as the
+    reference swaps its plant model there (d_true differs at the event's own sample, by design)."""
+    sc0 = load_scenario("payload_pickup")
+    ev = replace(sc0.events[0], t=0.5)
+    sc = comparable("payload_pickup", events=(ev,))
+    want = reference(sc, "dob", 1.5)
+    got = cosim.run(sc, "dob", duration=1.5, fmi=2, fmu_dir=fmu_dir, build_missing=False)
+    k = 50  # the event's sample
+    want.d_true[k] = got.d_true[k] = 0.0
+    assert_same(want, got)
+    # the pick-up did something: the vertical disturbance estimate moved by about the payload's weight
+    without = cosim.run(replace(sc, events=()), "dob", duration=1.5, fmi=2, fmu_dir=fmu_dir,
+                        build_missing=False)
+    assert np.max(np.abs(got.xi[k + 10:, 2] - without.xi[k + 10:, 2])) > 1e-4
+
+
+def test_payload_mass_is_tunable_and_checked(fmu_dir):
+    from uvms_fmu.fmu.slave import Slave
+
+    s = Slave(str(fmu_dir / "fmi2" / "UVMSPlant.fmu"))
+    try:
+        s.initialize({"dt_internal": 0.01})
+        s.step(0.0, 0.01)
+        s.set({"payload_mass": 0.5})
+        s.step(0.01, 0.01)
+        s.set({"payload_mass": -1.0})
+        with pytest.raises(Exception):
+            s.step(0.02, 0.01)
+        assert any("payload_mass" in e and "-1" in e and ">= 0" in e for e in s.errors())
+    finally:
+        s.free()
 
 
 def test_fmus_of_other_presets_are_refused(fmu_dir, tmp_path):
@@ -149,5 +177,5 @@ def test_cli_cosim_and_compare_backend(fmu_dir, tmp_path, capsys):
     assert "FMI 3 FMUs" in capsys.readouterr().out
     rc = main(["compare", "payload_pickup", "--controllers", "dob", "--backend", "fmu", "--fmus", str(fmu_dir),
                "--duration", "0.1", "--out", str(tmp_path / "p")])
-    assert rc == 2
-    assert "event 'payload'" in capsys.readouterr().err
+    assert rc == 0
+    assert RunResult.from_csv(tmp_path / "p" / "payload_pickup_dob.csv").meta["backend"] == "fmu"

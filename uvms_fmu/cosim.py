@@ -7,7 +7,8 @@ The three FMUs (UVMSPlanner, UVMSController, UVMSPlant, built by `uvms build`) a
 fixed communication step dt = the scenario's dt, in the order of uvms_fmu.simulate (a Gauss-Seidel
 master, no delay added):
 
-    at t = k dt:  events due by t -> plant.thruster_failed / controller.thruster_enabled
+    at t = k dt:  events due by t -> plant.thruster_failed / controller.thruster_enabled /
+                  plant.payload_mass
                   planner outputs at t (xi_d, xidot_d, xiddot_d) + plant outputs at t (eta, nu, q,
                   qdot) -> controller inputs;  controller.doStep(t, dt)
                   controller outputs (esc, tau_q) -> plant inputs;  plant.doStep(t, dt);
@@ -27,8 +28,10 @@ What differs from the numpy reference, by design:
   from the scenario's seeds), not numpy's PCG64, so runs with current noise (q > 0) or sensor
   noise are statistically alike, not equal. Compare with numpy with the current's q = 0 and no
   sensor noise (the current then stays at its mean in both).
-- payload events change the plant's payload_mass, a fixed parameter (the FMUs have no tunable
-  model parameters): such scenarios are refused (UVMSError naming the event).
+- payload events set the plant's payload_mass (a tunable parameter of UVMSPlant) at the event's
+  communication point, as the reference swaps its plant model there; at that one logged sample
+  d_true is the one before the pick-up (the plant's acceleration outputs at t are those of the
+  step that ended at t).
 - at rest on the reference some allocated thruster forces are round-off around 0 N, where
   command_from_force jumps between the deadband edges: C and numpy may then take different
   edges (the comparison tests start slightly off the reference, see tests/test_cosim.py).
@@ -60,12 +63,7 @@ SEGMENT_KINDS = {"hold": 0, "quintic": 1, "sine": 2}
 def check_supported(sc: Scenario) -> None:
     """UVMSError if the scenario needs what the FMUs cannot do (a parameter change mid-run)."""
     for ev in sc.events:
-        if ev.kind == "payload":
-            raise UVMSError(
-                f"scenario '{sc.name}': event 'payload' (t = {ev.t:g} s, mass = {ev.mass:g} kg) changes "
-                f"the plant's payload_mass, a fixed parameter of the UVMSPlant FMU; the FMU "
-                f"co-simulation cannot change parameters during a run (use the numpy backend)")
-        if ev.kind != "thruster_failure":
+        if ev.kind not in ("thruster_failure", "payload"):
             raise UVMSError(f"scenario '{sc.name}': event '{ev.kind}' is not supported by the FMU "
                             f"co-simulation")
 
@@ -241,11 +239,12 @@ class _Raw:
 
 def _layout(n: int, m: int, nt: int) -> tuple[dict, int]:
     """Offsets in a row: [ee_d | xi_d xidot_d xiddot_d | eta nu q qdot | eta_true nu_true q_true
-    qdot_true nudot qddot ee tau_q_prev | esc tau_q thrust d_hat]. The controller's inputs
-    (ref + measurement) are contiguous, so are the plant's inputs (esc, tau_q)."""
+    qdot_true ee tau_q_prev nudot qddot | esc tau_q thrust d_hat]. The controller's inputs
+    (ref + measurement) are contiguous, so are the plant's inputs (esc, tau_q) and its outputs (the
+    accelerations last: read only for d_true, the plant FMU evaluates them only when read)."""
     sizes = [("ee_d", 3), ("xi_d", n), ("xidot_d", n), ("xiddot_d", n), ("eta", 6), ("nu", 6),
              ("q", m), ("qdot", m), ("eta_true", 6), ("nu_true", 6), ("q_true", m), ("qdot_true", m),
-             ("nudot", 6), ("qddot", m), ("ee", 3), ("tau_q_prev", m), ("esc", nt), ("tau_q", m),
+             ("ee", 3), ("tau_q_prev", m), ("nudot", 6), ("qddot", m), ("esc", nt), ("tau_q", m),
              ("thrust", nt), ("d_hat", n)]
     off, k = {}, 0
     for name, s in sizes:
@@ -315,7 +314,7 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
 
         p_get, p_n = vrs(rp, planner, "ee_d", "xi_d", "xidot_d", "xiddot_d")
         q_get, q_n = vrs(rq, plant, "eta", "nu", "q", "qdot", "eta_true", "nu_true", "q_true",
-                         "qdot_true", "nudot", "qddot", "ee", "tau_q")
+                         "qdot_true", "ee", "tau_q", *(("nudot", "qddot") if truth else ()))
         c_set, c_n = vrs(rc, ctrl, "xi_d", "xidot_d", "xiddot_d", "eta", "nu", "q", "qdot")
         c_get, c_gn = vrs(rc, ctrl, "esc", "tau_q", "thrust", "d_hat")
         q_set, q_sn = vrs(rq, plant, "esc", "tau_q")
@@ -338,6 +337,9 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
             if events or pending:
                 while events and events[0].t <= t + 1e-12:
                     ev = events.pop(0)
+                    if ev.kind == "payload":  # the plant's tunable payload_mass, from this step on
+                        plant.set({"payload_mass": ev.mass})
+                        continue
                     failed[ev.thruster] = True
                     plant.set({f"thruster_failed[{ev.thruster + 1}]": True})
                     pending.append((ev.t + ev.detect_delay, ev.thruster))
@@ -400,15 +402,18 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
         esc[t_arr >= tf - 1e-12, i] = 0.0
     d_true = np.full((n_log, n), np.nan)
     if truth:
-        model = PlantModel(params)
+        models = [(-math.inf, PlantModel(params))]  # the plant's model from each payload event on
+        for ev in sorted((e for e in sc.events if e.kind == "payload"), key=lambda e: e.t):
+            models.append((ev.t, models[-1][1].with_payload(ev.mass)))
         nominal = NominalModel(nominal_params)
         B_nom = Allocator(nominal_params.vehicle).B
-        effort = model.effort
+        effort = models[0][1].effort
         zd = np.hstack((col("nudot"), col("qddot")))
         tq, tq_prev, thrust = col("tau_q"), col("tau_q_prev"), col("thrust")
         for i in range(n_log):
             dtau = np.concatenate((np.zeros(6), np.clip(tq[i], -effort, effort)
                                    - np.clip(tq_prev[i], -effort, effort)))
+            model = next(mo for t_ev, mo in reversed(models) if t_ev <= t_arr[i] - dt + 1e-12)
             zetadot = zd[i] + (np.linalg.solve(model.mass_matrix(xi[i, 6:]), dtau) if dtau.any() else 0.0)
             xiddot = J_k(xi[i, 0:6], m) @ zetadot + J_k_dot(xi[i, 0:6], zeta[i], m) @ zeta[i]
             task = nominal.task(xi[i], xidot[i])

@@ -172,13 +172,22 @@ FmuStatus model_initialize(ModelData *d, ModelCore *c, char *msg, size_t msg_len
 
 FmuStatus model_step(ModelData *d, ModelCore *c, double t, double dt, char *msg, size_t msg_len)
 {
-    (void)t;
     const double h = d->dt_internal;
     double n_sub = round(dt / h);
     if (n_sub < 1 || fabs(n_sub * h - dt) > 1e-9 * (dt > 1.0 ? dt : 1.0)) {
         snprintf(msg, msg_len, "communicationStepSize = %.17g s: expected a multiple of the internal "
                  "step dt_internal = %.17g s", dt, h);
         return FMU_ERROR;
+    }
+    int payload_changed = d->params.payload_mass != c->pm.p.payload_mass;
+    if (payload_changed) { /* tunable: a pick-up or a release */
+        if (!(d->params.payload_mass >= 0.0) || !isfinite(d->params.payload_mass)) {
+            snprintf(msg, msg_len, "parameter 'payload_mass' = %g: expected a finite number >= 0",
+                     d->params.payload_mass);
+            d->params.payload_mass = c->pm.p.payload_mass;
+            return FMU_ERROR;
+        }
+        if (uvms_plant_init(&d->params, d->sw, &c->pm, msg, msg_len)) return FMU_ERROR;
     }
     double c_cmd[UVMS_MAX_THRUSTERS] = {0}, mean[3], lo[3], hi[3], v_c[3];
     for (int i = 0; i < MODEL_N_THR; i++) c_cmd[i] = d->u.failed[i] ? 0.0 : d->u.esc[i];
@@ -206,5 +215,8 @@ FmuStatus model_step(ModelData *d, ModelCore *c, double t, double dt, char *msg,
         for (int i = 0; i < MODEL_N_THR; i++)
             if (d->u.failed[i]) c->x.c_act[i] = 0.0;
     }
-    return outputs(d, c, msg, msg_len);
+    FmuStatus st = outputs(d, c, msg, msg_len);
+    if (st == FMU_OK && payload_changed)
+        snprintf(msg, msg_len, "payload_mass = %g kg from t = %.17g s", d->params.payload_mass, t);
+    return st;
 }

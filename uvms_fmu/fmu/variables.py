@@ -279,8 +279,10 @@ def _body(b: _Builder, name: str, cf: str, body: Body, who: str) -> None:
             f"{who}: drag coefficient of {body.name} (Morison, normal flow)", ">= 0")
 
 
-def params_variables(b: _Builder, p: UVMSParams, name_prefix: str, c_prefix: str, who: str) -> None:
-    """Every field of the core's uvms_params (fmus/core/uvms_core.h), from a preset."""
+def params_variables(b: _Builder, p: UVMSParams, name_prefix: str, c_prefix: str, who: str,
+                     payload_tunable: bool = False) -> None:
+    """Every field of the core's uvms_params (fmus/core/uvms_core.h), from a preset.
+    payload_tunable: payload_mass may change between steps (the plant: a pick-up mid-run)."""
     v, a = p.vehicle, p.arm
     N = lambda s: f"{name_prefix}{s}"  # noqa: E731
     C = lambda s: f"{c_prefix}.{s}"  # noqa: E731
@@ -332,8 +334,13 @@ def params_variables(b: _Builder, p: UVMSParams, name_prefix: str, c_prefix: str
     # environment and payload
     b.param(N("env.rho"), C("rho"), p.env.rho, "kg/m3", f"{who}: water density", "> 0")
     b.param(N("env.g"), C("g"), p.env.g, "m/s2", f"{who}: gravity", "> 0")
-    b.param(N("payload_mass"), C("payload_mass"), p.payload_mass, "kg",
-            f"{who}: point mass in the jaws at the end effector", ">= 0")
+    if payload_tunable:
+        b.add(N("payload_mass"), "Real", "parameter", "tunable", p.payload_mass, "kg",
+              f"{who}: point mass in the jaws at the end effector (tunable: may be set between steps, "
+              f"a pick-up or a release)", C("payload_mass"), ">= 0")
+    else:
+        b.param(N("payload_mass"), C("payload_mass"), p.payload_mass, "kg",
+                f"{who}: point mass in the jaws at the end effector", ">= 0")
 
 
 def _sizes(p: UVMSParams) -> dict:
@@ -489,7 +496,7 @@ def plant_table(params: UVMSParams, dt_internal: float = 0.001, eta0=None, q0=No
     b.vec("v_c", "y.v_c", np.zeros(3), "m/s", "ocean current velocity in NED", ("north", "east", "down"), **out)
     b.vec("ee", "y.ee", np.zeros(3), "m", "true end-effector position in NED", ("north", "east", "down"), **out)
     # parameters: model, switches, current, sensors, initial state, step
-    params_variables(b, params, "", "params", "plant")
+    params_variables(b, params, "", "params", "plant", payload_tunable=True)
     b.param("switches.damping", "sw.damping", True, None,
             "plant: vehicle damping, link drag and joint friction on", type_="Boolean")
     b.param("switches.hydrostatics", "sw.hydrostatics", True, None, "plant: weight and buoyancy on",
