@@ -169,7 +169,7 @@ def test_t200_curve_and_inverse_match(lib):
     cs = np.concatenate((np.linspace(-1.3, 1.3, 521), thr.command_from_pwm(v.curve_pwm), [0.0, -0.0]))
     fc = np.array([lib.uvms_force_from_command(C.byref(p), float(c)) for c in cs])
     assert_rel("T200 curve", fc, thr.force_from_command(v, cs), 1e-15)
-    fs = np.concatenate((np.linspace(-45, 55, 1001), v.curve_force, [0.0, 1e-9, -1e-9]))
+    fs = np.concatenate((np.linspace(-45, 55, 1001), v.curve_force, [0.0, 1e-17, -1e-12, 1e-9, -1e-9, 1.01e-9, -2e-9]))
     cc = np.array([lib.uvms_command_from_force(C.byref(p), float(f)) for f in fs])
     assert_rel("T200 inverse", cc, thr.command_from_force(v, fs), 1e-15)
 

@@ -5,12 +5,11 @@ every logged signal of the RunResult, to 1e-6 (they agree to about 1e-12 in prac
 Two changes to the shipped scenarios, applied to both runs:
 - the current's noise is off (q = 0, so the current stays at its mean): the plant FMU draws its
   noise from xoshiro256**, the reference from numpy's PCG64;
-- the vehicle starts slightly off its reference (eta0 + [-0.1, 0.05, 0.05, 0.02, -0.01, -0.05]): at
-  rest on the reference the allocated horizontal thruster forces are round-off around 0 N
-  (+-4e-16 N, different in C and numpy), where command_from_force jumps between the deadband
-  edges (+-0.07), so the two runs would differ by the sign of a 1e-16 N force from the first step
-  on (measured: esc differs by 0.14 at t = 0, the poses by 1e-3 after 0.4 s). Off the reference
-  the forces are far from 0 at the start.
+- the vehicle starts slightly off its reference (eta0 + [-0.1, 0.05, 0.05, 0.02, -0.01, -0.05]), so
+  that the runs are not trivially at rest. Started exactly on the reference (the shipped initial
+  state) they match as well (test_runs_started_on_the_reference_match): at rest the allocated
+  horizontal forces are round-off around 0 N (+-4e-16 N, different in C and numpy), which
+  command_from_force maps to 0 (|f| <= F_ZERO = 1e-9 N) instead of a deadband edge (+-0.07) by its sign.
 """
 
 from __future__ import annotations
@@ -81,6 +80,20 @@ def test_scenario_on_fmus_equals_numpy_reference(fmu_dir, name, version):
         assert got.xi_d[-1, 9] != got.xi_d[0, 9]  # the wrist's sine
     else:
         assert np.all(np.isfinite(got.ee_d))
+
+
+@pytest.mark.parametrize("controller", ("dob", "smc"))
+def test_runs_started_on_the_reference_match(fmu_dir, controller):
+    """The shipped initial state (at rest on the reference, the allocated forces round-off around 0 N):
+    C and numpy agree, even the switching law (sign SMC), because round-off maps to no thrust."""
+    sc = load_scenario("exp1_heading")
+    sc = replace(sc, current=replace(sc.current, q=(0.0, 0.0, 0.0)))
+    want = reference(sc, controller, 2.0)
+    got = cosim.run(sc, controller, duration=2.0, fmi=2, fmu_dir=fmu_dir, build_missing=False)
+    assert_same(want, got)
+    # at t = 0 the horizontal thrusters' forces are round-off (|f| ~ 2e-16 N): commanded 0, no edge
+    assert np.all(np.abs(got.thrust[0, :4]) < 1e-12) and np.all(got.esc[0, :4] == 0.0)
+    assert np.all(np.abs(got.esc[0, 4:]) > 0.07)  # the vertical ones hold the trim
 
 
 @pytest.mark.slow

@@ -34,9 +34,8 @@ def test_closed_loop_of_fmus_equals_numpy_loop(fmus, version):
                             "segment[1].T": 0.4, "segment[1].target": 0.3,
                             **{f"xi0[{i + 1}]": x for i, x in enumerate(xi0)}})
         ctrl.initialize({"controller_type": 0, "h": DT})
-        # start off the reference: at rest on it the allocated horizontal forces are round-off
-        # around 0 N, where command_from_force jumps between the deadband edges (+-0.07), in
-        # numpy and C alike, so the two loops would differ by the sign of a 1e-17 N force
+        # start off the reference, so that the loop moves from the first step (started on it, the
+        # runs match as well: tests/test_cosim.py test_runs_started_on_the_reference_match)
         eta0 = np.array([-0.1, 0.05, 0.55, 0.02, -0.01, -0.05])
         plant.initialize({"dt_internal": DT, **{f"eta0[{i + 1}]": x for i, x in enumerate(eta0)}})
         np_plan = pl.TrajectoryPlanner(xi0, [seg])

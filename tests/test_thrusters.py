@@ -160,9 +160,13 @@ def test_inverse_round_trip_in_force(vehicle, limits):
 def test_inverse_special_values(vehicle):
     assert command_from_force(vehicle, 0.0) == 0.0
     assert isinstance(command_from_force(vehicle, 0.0), float)
-    # Smallest forces map to the deadband edges (1528 us / 1472 us).
-    assert command_from_force(vehicle, 1e-12) == pytest.approx(28.0 / 400.0, abs=1e-9)
-    assert command_from_force(vehicle, -1e-12) == pytest.approx(-28.0 / 400.0, abs=1e-9)
+    # Round-off around 0 N (|f| <= F_ZERO = 1e-9 N) is no thrust, not a deadband edge.
+    assert command_from_force(vehicle, 1e-17) == 0.0
+    assert command_from_force(vehicle, -1e-12) == 0.0
+    assert command_from_force(vehicle, 1e-9) == 0.0
+    # The smallest real forces map to the deadband edges (1528 us / 1472 us).
+    assert command_from_force(vehicle, 1e-8) == pytest.approx(28.0 / 400.0, abs=1e-9)
+    assert command_from_force(vehicle, -1e-8) == pytest.approx(-28.0 / 400.0, abs=1e-9)
     assert command_from_force(vehicle, 1000.0) == 1.0
     assert command_from_force(vehicle, 51.5) == 1.0
     assert command_from_force(vehicle, -1000.0) == -1.0

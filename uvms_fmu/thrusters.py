@@ -91,11 +91,17 @@ def _branches(vehicle: VehicleParams) -> tuple[int, int]:
     return i_lo, i_up
 
 
+# |f| <= F_ZERO is "no thrust": c = 0. Without the band, a force that is 0 up to round-off
+# (+-1e-17 N, e.g. an allocation at rest) would pick a deadband edge (+-0.07) by its sign.
+F_ZERO = 1e-9  # N
+
+
 def command_from_force(vehicle: VehicleParams, f):
     """Normalised ESC command (in [-1, 1]) that produces thrust force f (N): the inverse curve.
 
-    f > 0 interpolates on the positive branch, which starts at the upper deadband edge (1528 us);
-    f < 0 on the negative branch, which ends at the lower deadband edge (1472 us); f == 0 gives 0.0.
+    f > F_ZERO interpolates on the positive branch, which starts at the upper deadband edge
+    (1528 us); f < -F_ZERO on the negative branch, which ends at the lower deadband edge (1472 us);
+    |f| <= F_ZERO (1e-9 N: zero up to round-off) gives 0.0.
     Forces at or beyond the curve's ends (see :func:`thrust_limits`) give c = +1 / -1. Works
     element-wise on arrays; a scalar gives a float.
     """
@@ -105,8 +111,8 @@ def command_from_force(vehicle: VehicleParams, f):
 
     pwm_pos = np.interp(f_arr, force_curve[i_up:], pwm_curve[i_up:])
     pwm_neg = np.interp(f_arr, force_curve[:i_lo + 1], pwm_curve[:i_lo + 1])
-    c = np.where(f_arr > 0.0, command_from_pwm(pwm_pos),
-                 np.where(f_arr < 0.0, command_from_pwm(pwm_neg), 0.0))
+    c = np.where(f_arr > F_ZERO, command_from_pwm(pwm_pos),
+                 np.where(f_arr < -F_ZERO, command_from_pwm(pwm_neg), 0.0))
     c = np.where(f_arr >= force_curve[-1], 1.0, c)
     c = np.where(f_arr <= force_curve[0], -1.0, c)
     c = np.clip(c, -1.0, 1.0)

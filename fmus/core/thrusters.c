@@ -50,15 +50,18 @@ double uvms_force_from_command(const uvms_params *p, double c)
     return uvms_interp(pwm, p->curve_pwm, p->curve_force, p->n_curve);
 }
 
+/* thrusters.F_ZERO: |f| <= F_ZERO is no thrust (c = 0), so round-off around 0 N picks no deadband edge */
+#define F_ZERO 1e-9
+
 /* thrusters.command_from_force with the branch ends i_lo, i_up of _branches */
 static double command_from_force_(const uvms_params *p, int i_lo, int i_up, double f)
 {
     const double *pwm = p->curve_pwm, *force = p->curve_force;
     int n = p->n_curve;
     double c;
-    if (f > 0.0)
+    if (f > F_ZERO)
         c = (uvms_interp(f, force + i_up, pwm + i_up, n - i_up) - PWM_CENTER) / PWM_SPAN;
-    else if (f < 0.0)
+    else if (f < -F_ZERO)
         c = (uvms_interp(f, force, pwm, i_lo + 1) - PWM_CENTER) / PWM_SPAN;
     else
         c = 0.0;
