@@ -2,9 +2,8 @@
 -> plant -> controller) equals the numpy reference run (uvms_fmu.simulate.run) of the same scenario:
 every logged signal of the RunResult, to 1e-6 (they agree to about 1e-12 in practice).
 
-Two changes to the shipped scenarios, applied to both runs:
-- the current's noise is off (q = 0, so the current stays at its mean): the plant FMU draws its
-  noise from xoshiro256**, the reference from numpy's PCG64;
+One change to the shipped scenarios, applied to both runs (the current's noise and sensor noise need
+no change: both backends draw them from uvms_fmu.rng.PlantRNG in the same order, test_noisy_runs_match):
 - the vehicle starts slightly off its reference (eta0 + [-0.1, 0.05, 0.05, 0.02, -0.01, -0.05]), so
   that the runs are not trivially at rest. Started exactly on the reference (the shipped initial
   state) they match as well (test_runs_started_on_the_reference_match): at rest the allocated
@@ -40,15 +39,14 @@ def fmu_dir(tmp_path_factory):
 
 def comparable(name: str, **changes):
     sc = load_scenario(name)
-    cur = replace(sc.current, q=(0.0, 0.0, 0.0)) if sc.current is not None else None
-    return replace(sc, current=cur, eta0=sc.eta0 + OFFSET, **changes)
+    return replace(sc, eta0=sc.eta0 + OFFSET, **changes)
 
 
 _NUMPY: dict = {}
 
 
 def reference(sc, controller: str, duration: float) -> RunResult:
-    key = (sc.name, controller, duration, sc.events)
+    key = (sc.name, controller, duration, sc.events, repr(sc.sensors), repr(sc.current), tuple(sc.eta0))
     if key not in _NUMPY:
         _NUMPY[key] = simulate.run(sc, controller, duration=duration)
     return _NUMPY[key]
@@ -87,13 +85,26 @@ def test_runs_started_on_the_reference_match(fmu_dir, controller):
     """The shipped initial state (at rest on the reference, the allocated forces round-off around 0 N):
     C and numpy agree, even the switching law (sign SMC), because round-off maps to no thrust."""
     sc = load_scenario("exp1_heading")
-    sc = replace(sc, current=replace(sc.current, q=(0.0, 0.0, 0.0)))
     want = reference(sc, controller, 2.0)
     got = cosim.run(sc, controller, duration=2.0, fmi=2, fmu_dir=fmu_dir, build_missing=False)
     assert_same(want, got)
     # at t = 0 the horizontal thrusters' forces are round-off (|f| ~ 2e-16 N): commanded 0, no edge
     assert np.all(np.abs(got.thrust[0, :4]) < 1e-12) and np.all(got.esc[0, :4] == 0.0)
     assert np.all(np.abs(got.esc[0, 4:]) > 0.07)  # the vertical ones hold the trim
+
+
+def test_noisy_runs_match(fmu_dir):
+    """Current noise (the shipped q > 0) and sensor noise on every measurement: the same draws on
+    both backends (uvms_fmu.rng.PlantRNG is the plant FMU's generator), so the same run."""
+    sc = load_scenario("exp1_heading")
+    assert max(sc.current.q) > 0
+    sc = replace(sc, sensors=replace(sc.sensors, eta=np.full(6, 2e-3), nu=np.full(6, 1e-3), q=1e-3, qdot=2e-3))
+    want = reference(sc, "dob", 2.0)
+    got = cosim.run(sc, "dob", duration=2.0, fmi=3, fmu_dir=fmu_dir, build_missing=False)
+    assert_same(want, got)
+    quiet = cosim.run(replace(sc, sensors=replace(sc.sensors, eta=np.zeros(6), nu=np.zeros(6), q=0.0, qdot=0.0)),
+                      "dob", duration=2.0, fmi=3, fmu_dir=fmu_dir, build_missing=False)
+    assert np.max(np.abs(quiet.d_hat - got.d_hat)) > 1e-4  # the noise reached the controller
 
 
 @pytest.mark.slow

@@ -24,10 +24,9 @@ state (eta0, q0, the trim actuator state c_act0 of simulate.trim_commands), the 
 (CurrentParams -> current.*), the sensor noise, the planner's segments or end-effector goal.
 
 What differs from the numpy reference, by design:
-- random numbers: the plant FMU draws its current and sensor noise from xoshiro256** (seeded
-  from the scenario's seeds), not numpy's PCG64, so runs with current noise (q > 0) or sensor
-  noise are statistically alike, not equal. Compare with numpy with the current's q = 0 and no
-  sensor noise (the current then stays at its mean in both).
+- (not random numbers: the plant FMU draws its current and sensor noise from xoshiro256** seeded
+  from the scenario's seeds, and the reference draws from its twin, uvms_fmu.rng.PlantRNG, in the
+  same order, so noisy runs match as well.)
 - payload events set the plant's payload_mass (a tunable parameter of UVMSPlant) at the event's
   communication point, as the reference swaps its plant model there; at that one logged sample
   d_true is the one before the pick-up (the plant's acceleration outputs at t are those of the

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError
+from .rng import PlantRNG
 
 _NAMES = ("speed", "alpha", "beta")
 
@@ -150,9 +151,10 @@ def current_body(R_nb: np.ndarray, v_ned: np.ndarray) -> np.ndarray:
 class GaussMarkovCurrent:
     """A reproducible current: the state (Vc, alpha_c, beta_c) and its own random generator.
 
-    The generator is numpy.random.Generator(PCG64(seed)); every step draws exactly three standard
-    normals (speed, alpha, beta, in this order), also for components with q = 0, so the stream
-    does not depend on q. The state starts at the means.
+    The generator is the plant FMU's (uvms_fmu.rng.PlantRNG(seed): xoshiro256**, Box-Muller), so the
+    FMU's current is this one, draw for draw; every step draws exactly three standard normals
+    (speed, alpha, beta, in this order), also for components with q = 0, so the stream does not
+    depend on q. The state starts at the means.
     """
 
     def __init__(self, params: CurrentParams | None = None, seed: int = 0):
@@ -164,7 +166,7 @@ class GaussMarkovCurrent:
 
     def reset(self) -> None:
         """Back to the means, with the generator re-seeded (the same seed gives the same run)."""
-        self._rng = np.random.Generator(np.random.PCG64(self.seed))
+        self._rng = PlantRNG(self.seed)
         self._x = self.params.mean.copy()
 
     def step(self, h: float) -> tuple[float, float, float]:

@@ -23,6 +23,7 @@ from .nominal import NominalModel, lumped_disturbance, scaled
 from .plant import Plant, PlantModel
 from .preset import Environment, UVMSParams
 from .results import RunResult
+from .rng import PlantRNG
 from .scenario import Scenario
 
 
@@ -68,7 +69,7 @@ def run(sc: Scenario, controller: str, gains: Gains | None = None, duration: flo
     nominal = NominalModel(nominal_params)
     alloc = Allocator(nominal_params.vehicle)
     ctrl = make_controller(controller, nominal, gains, alloc, sc.h)
-    rng = np.random.Generator(np.random.PCG64(sc.seed))
+    rng = PlantRNG(sc.seed)  # the plant FMU's generator and draw order: the FMU run is this run
     current = GaussMarkovCurrent(sc.current, seed=sc.seed + 1) if sc.current is not None else None
     v_c = current.velocity_ned() if current else np.zeros(3)
 
