@@ -6,6 +6,9 @@ initialises it with ``[fmu.parameters]`` and sets the constant ``[fmu.inputs]``.
 dt)`` sets the inputs, does one doStep and returns the mapped outputs. An FMU that refuses a call
 (fmpy's FMICallException: NaN input, core failure, ...) raises :class:`FmuError` with the FMU's own
 messages; after that the FMU is in its Error state and only :meth:`free` is useful.
+
+:class:`PlannerHost` hosts the planner FMU (``[planner].path``): reset and initialised again for
+every goal, sampled and stepped with the controller (docs/gateway.md, "Goals").
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ class FmuHost:
         self.slave = None
         self.time = 0.0
         self.output_names = [o.fmu for o in config.outputs]
+        if config.joint_command is not None:
+            self.output_names += [n for n in config.joint_command.outputs if n not in self.output_names]
+        self.setpoint_names: dict[str, list[str]] = {}  # xi_d / xidot_d / xiddot_d -> FMU names
         self.thrusters: list[str] = []  # thruster_enabled[k] names of the FMU
         self._enabled: dict[str, bool] = {}
 
@@ -57,6 +63,11 @@ class FmuHost:
         self.time = 0.0
         self.thrusters = slave.names("thruster_enabled")
         self._enabled = {n: True for n in self.thrusters}
+        self.setpoint_names = {p: slave.names(p) for p in ("xi_d", "xidot_d", "xiddot_d")}
+
+    def setpoint(self) -> dict[str, list[float]]:
+        """The FMU's current set point inputs: {"xi_d": [...], "xidot_d": [...], "xiddot_d": [...]}."""
+        return {p: [float(x) for x in self.slave.get(names)] for p, names in self.setpoint_names.items()}
 
     def _check_names(self, slave) -> None:
         src, v = self.config.source, slave.variables
@@ -75,6 +86,9 @@ class FmuHost:
         for i, o in enumerate(self.config.outputs):
             need(o.fmu, "output", f"outputs[{i}].fmu")
             need(f"thruster_enabled[{o.thruster}]", "input", f"outputs[{i}].fmu")
+        jc = self.config.joint_command
+        for i, name in enumerate(jc.outputs if jc is not None else ()):
+            need(name, "output", f"joint_command.outputs[{i}]")
         for i, o in enumerate(self.config.inputs):
             need(o.fmu, "input", f"inputs[{i}].fmu")
             if v[o.fmu].type not in ("Real", "Float64"):
@@ -125,3 +139,104 @@ class FmuHost:
 
     def get(self, names: Iterable[str]) -> list:
         return self.slave.get(list(names))
+
+
+class PlannerHost:
+    """The planner FMU (UVMSPlanner) inside the gateway: one instance, reset and initialised again
+    for every goal, stepped with the controller.
+
+    :meth:`start` resets the FMU (fmi2Reset / fmi3Reset) and initialises it with ``[planner.parameters]``
+    plus what the goal sets: ``xi0`` and, in vehicle mode (``mode`` 0), one quintic segment per
+    commanded axis (t0 = 0, T = planner.duration, the target); in end-effector mode (``mode`` 1),
+    ``ee.goal`` (absolute NED, ``ee.goal_relative`` false), ``ee.t0`` = 0, ``ee.T`` = planner.duration.
+    :meth:`sample` reads (xi_d, xidot_d, xiddot_d) at the planner's time, :meth:`advance` does one doStep.
+    """
+
+    def __init__(self, config: GatewayConfig):
+        self.config = config
+        self.slave = None
+        self.names: dict[str, list[str]] = {}
+        self.started = False
+
+    def load(self, n_axes: int) -> None:
+        from uvms_fmu.fmu.slave import Slave
+
+        cfg, src = self.config, self.config.source
+        pc = cfg.planner
+        if not pc.path.is_file():
+            raise ConfigError(src, "planner.path", "an existing .fmu file", str(pc.path))
+        try:
+            slave = Slave(str(pc.path), name="gateway_planner")
+        except Exception as exc:
+            raise ConfigError(src, "planner.path", "a loadable co-simulation FMU", f"{pc.path}: {exc}") from exc
+        try:
+            v = slave.variables
+            model = slave.md.modelName
+            for k in ("mode", "xi0[1]", "n_segments", "ee.goal[1]", "ee.T", "xi_d[1]"):
+                if k not in v:
+                    raise ConfigError(src, "planner.path", "the UVMSPlanner FMU (uvms build)", f"{model}: no {k}")
+            for k in pc.parameters:
+                if k not in v or v[k].causality != "parameter":
+                    raise ConfigError(src, f"planner.parameters.{k}", f"a parameter of {model}", k)
+            self.names = {p: slave.names(p) for p in ("xi_d", "xidot_d", "xiddot_d")}
+            if len(self.names["xi_d"]) != n_axes:
+                raise ConfigError(src, "planner.path", f"a planner with the controller's {n_axes} task axes",
+                                  f"{model} with {len(self.names['xi_d'])}")
+            h = pc.parameters.get("h", float(v["h"].start))
+            k = cfg.rates.period / h
+            if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+                raise ConfigError(src, "rates.loop_hz", f"a rate whose period is a multiple of the planner's "
+                                  f"h = {h:g} s (set planner.parameters.h)", cfg.rates.loop_hz)
+            self.segments_max = sum(1 for n in v if n.startswith("segment[") and n.endswith("].axis"))
+        except BaseException:
+            slave.free()
+            raise
+        self.slave = slave
+
+    def parameters(self, xi0, targets=None, ee_goal=None) -> dict:
+        """The parameters of one goal (see the class docstring): targets = {axis: value} (vehicle
+        mode) or ee_goal = (x, y, z) (end-effector mode)."""
+        pc = self.config.planner
+        out = dict(pc.parameters)
+        out.update({f"xi0[{i + 1}]": float(x) for i, x in enumerate(xi0)})
+        if ee_goal is None:
+            out.update({"mode": 0, "n_segments": len(targets)})
+            for j, (axis, target) in enumerate(sorted(targets.items())):
+                q = f"segment[{j + 1}]."
+                out.update({q + "axis": int(axis), q + "kind": 1, q + "t0": 0.0, q + "T": float(pc.duration),
+                            q + "target": float(target)})
+        else:
+            out.update({"mode": 1, "ee.goal_relative": False, "ee.t0": 0.0, "ee.T": float(pc.duration)})
+            out.update({f"ee.goal[{i + 1}]": float(x) for i, x in enumerate(ee_goal)})
+        return out
+
+    def start(self, xi0, targets=None, ee_goal=None) -> None:
+        s = self.slave
+        try:
+            if self.started:
+                s.fmu.reset()
+            self.started = True
+            s.initialize(self.parameters(xi0, targets, ee_goal))
+            self._k = 0
+        except Exception as exc:
+            raise FmuError(FmuHost._describe(s, "planner initialisation failed", exc)) from exc
+
+    def sample(self) -> tuple[list[float], list[float], list[float]]:
+        s = self.slave
+        try:
+            return tuple([float(x) for x in s.get(self.names[p])] for p in ("xi_d", "xidot_d", "xiddot_d"))
+        except Exception as exc:
+            raise FmuError(FmuHost._describe(s, "planner get failed", exc)) from exc
+
+    def advance(self, dt: float) -> None:
+        s = self.slave
+        try:
+            s.step(self._k * dt, dt)  # communication points k dt, as the co-simulation master's
+            self._k += 1
+        except Exception as exc:
+            raise FmuError(FmuHost._describe(s, f"planner doStep at t = {s.time:g} s failed", exc)) from exc
+
+    def free(self) -> None:
+        if self.slave is not None:
+            s, self.slave = self.slave, None
+            s.free()

@@ -5,18 +5,24 @@ Lifecycle (``Gateway.lifecycle``)::
     unconfigured --configure()--> inactive --activate()--> active --deactivate()--> inactive
          any state --shutdown()--> finalized
 
-* configure(): open the CAN bus (``can.Bus(**config.can.bus_kwargs())``) and the MAVLink
-  connections unless they were passed in, load and initialise the FMU, set the constant inputs.
-* activate(): arm. Refused (returns the reasons) while an input is missing or stale or the FMU
-  has failed. A COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM (param1 = 1) from a ground-station
-  system id calls it.
-* deactivate(): disarm, zero thrust in the same call. param1 = 0 from a ground station calls it.
-* shutdown(): zero thrust once more, free the FMU, close what configure() opened.
+* configure(): open the CAN bus and the MAVLink connections unless they were passed in, load and
+  initialise the FMU, set the constant inputs, read the set point, load the planner FMU
+  ([planner].path), turn MAVLink 2 signing on ([mavlink.signing]).
+* activate(): arm. Refused (returns the reasons) while an input is missing or stale, the ground
+  station is lost (safety.gcs_timeout) or the FMU has failed. A COMMAND_LONG
+  MAV_CMD_COMPONENT_ARM_DISARM (param1 = 1) from a ground-station system id calls it.
+* deactivate(): disarm, zero thrust and zero joint torque in the same call. param1 = 0 from a
+  ground station calls it.
+* shutdown(): zero thrust once more, free the FMUs, close what configure() opened.
 
-``cycle(now)`` is one loop iteration: drain the CAN bus (esc.Status -> ESC watchdog) and the
-MAVLink connections (ATTITUDE, LOCAL_POSITION_NED, JOINT_STATE -> inputs; COMMAND_LONG -> arming),
-evaluate safety, step the FMU (armed only), shape the commands and send one RawCommand with every
-ESC, plus NodeStatus and MAVLink HEARTBEAT / UVMS_CONTROLLER_STATUS at their rates. ``run()`` calls
+``cycle(now)`` is one loop iteration: drain the CAN bus (DroneCAN esc.Status or VESC STATUS -> ESC
+watchdog) and the MAVLink connections (ATTITUDE, LOCAL_POSITION_NED, ODOMETRY, JOINT_STATE ->
+inputs; COMMAND_LONG -> arming; SET_POSITION_TARGET_LOCAL_NED -> goals; ground-station HEARTBEAT;
+signing rejects counted), evaluate safety and the output mode (RUN / HOLD / ZERO), step the FMU
+(RUN or HOLD; the set point from a goal's move, the planner FMU or the hold pose), shape the
+commands and send them (one RawCommand with every ESC, or one VESC frame per ESC), JOINT_COMMAND and
+SET_ATTITUDE_TARGET if configured, plus NodeStatus and MAVLink HEARTBEAT / UVMS_CONTROLLER_STATUS
+at their rates (docs/gateway.md). ``run()`` calls
 it at ``rates.loop_hz`` on the monotonic clock. Nothing received can raise out of ``cycle``: bad
 frames and messages are counted in ``stats`` and the last errors kept in ``errors``.
 """
@@ -30,17 +36,26 @@ from typing import Sequence
 
 import can
 
+from . import busio
+from . import attitude as att
 from . import dronecan as dc
+from . import goals as gl
 from . import mavlink as gm
+from . import vesc
 from .config import GatewayConfig
-from .fmu_host import FmuError, FmuHost
-from .safety import (ArmDecision, ArmingPolicy, CommandShaper, EscWatchdog, FailsafeMachine,
-                     FreshnessTracker, State, nan_outputs)
+from .fmu_host import FmuError, FmuHost, PlannerHost
+from .safety import (GCS_LOST, ArmDecision, ArmingPolicy, CommandShaper, EscWatchdog, FailsafeMachine,
+                     FreshnessTracker, Output, State, nan_outputs, output_mode)
 
 UNCONFIGURED, INACTIVE, ACTIVE, FINALIZED = "unconfigured", "inactive", "active", "finalized"
 MAX_FRAMES_PER_CYCLE = 2000
 MAX_MESSAGES_PER_CYCLE = 500
 _MAV_RESULT_ACCEPTED, _MAV_RESULT_TEMPORARILY_REJECTED = 0, 1
+#: SET_ATTITUDE_TARGET.type_mask: the thrust field is not used (ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
+ATTITUDE_TARGET_THROTTLE_IGNORE = 64
+#: Messages accepted unsigned when mavlink.signing.unsigned_sensors is true
+SENSOR_MESSAGE_IDS = {"ATTITUDE": 30, "LOCAL_POSITION_NED": 32, "ODOMETRY": 331, "JOINT_STATE": gm.JOINT_STATE_ID}
+_MSG_COMMAND_LONG, _MSG_SET_POSITION_TARGET_LOCAL_NED = 76, 84
 
 
 class LifecycleError(RuntimeError):
@@ -73,8 +88,24 @@ class Gateway:
         self.fmu_failed: str | None = None
         self.stats = {"cycles": 0, "can_frames": 0, "can_rejected": 0, "can_errors": 0,
                       "esc_status": 0, "mav_messages": 0, "mav_errors": 0, "sensor_rejected": 0,
-                      "arm_denied": 0, "overruns": 0, "fmu_steps": 0}
+                      "arm_denied": 0, "overruns": 0, "fmu_steps": 0,
+                      "goals": 0, "goal_denied": 0, "goal_rejected": 0,
+                      "signing_rejected_commands": 0, "signing_rejected_goals": 0, "signing_rejected_other": 0}
+        # set point, goals, hold (gateway/goals.py); the set point is read from the FMU at configure()
+        self.setpoint: dict[str, list[float]] = {}
+        self.trajectory = None  # gl.MinJerkMove or the PlannerHost while a goal's move runs
+        self.planner = PlannerHost(config) if config.planner is not None and config.planner.path else None
+        self.output = Output.ZERO  # this cycle's output mode (safety.output_mode)
+        self.hold_pose: list[float] | None = None  # xi_d latched at the entry into a hold
+        self._setpoint_dirty = False
+        self.gcs_freshness = FreshnessTracker({"gcs": config.safety.gcs_timeout}) \
+            if config.safety.gcs_timeout is not None else None
+        self._vesc = config.vesc if config.can.esc_protocol == "vesc" else None
+        self._vesc_ids = sorted(o.esc_index for o in config.outputs)
         self.errors: deque[str] = deque(maxlen=64)
+        # tap (gateway/recording.py: Recorder, Taps; gateway/status.py): begin_cycle(now), end_cycle(),
+        # can_rx(msg), can_tx(msg), mav_rx(conn, msg); must not raise
+        self.recorder = None
         self._tid = {"raw": 0, "node": 0}
         self._t0: float | None = None
         self._last_node_status = -math.inf
@@ -94,7 +125,7 @@ class Gateway:
             if self.dialect is None:
                 self.dialect = gm.load_dialect()
             if self.bus is None:
-                self.bus = can.Bus(**self.config.can.bus_kwargs())
+                self.bus = busio.open_bus(self.config.can)  # reopened with backoff when it fails
                 opened.append(self.bus)
             if self.mavlinks is None:
                 m = self.config.mavlink
@@ -105,7 +136,18 @@ class Gateway:
                     self.mavlinks.append(conn)
                     opened.append(conn)
             self.fmu.load()
+            self.setpoint = self.fmu.setpoint()
+            if self.planner is not None:
+                self.planner.load(len(self.setpoint["xi_d"]))
+            sg = self.config.mavlink.signing
+            if sg is not None:
+                allowed = SENSOR_MESSAGE_IDS.values() if sg.unsigned_sensors else ()
+                for conn in self.mavlinks:
+                    gm.enable_signing(conn.mav, sg.key, link_id=sg.link_id, allow_unsigned=allowed)
         except BaseException:
+            self.fmu.free()
+            if self.planner is not None:
+                self.planner.free()
             for o in opened:
                 _close(o)
             if self._own_bus:
@@ -126,6 +168,7 @@ class Gateway:
         if refused:
             return refused
         self.shaper.zero()
+        self.hold_pose = None
         self.lifecycle = ACTIVE
         return []
 
@@ -137,6 +180,22 @@ class Gateway:
         self.lifecycle = INACTIVE
         self.commands = self.shaper.zero()
         self._send_raw_command(self.commands)
+        self.output = Output.ZERO
+        self._send_joint_command(self._clock(), Output.ZERO)
+        if self.fmu_failed:  # an FMU in error cannot step again: a disarm loads it afresh
+            self._reload_fmu()
+
+    def _reload_fmu(self) -> None:
+        failed = self.fmu_failed
+        try:
+            self.fmu.free()
+            self.fmu.load()
+        except Exception as exc:
+            self.fmu_failed = f"{failed}; reloading the FMU failed: {exc}"
+            self.errors.append(self.fmu_failed)
+            return
+        self.fmu_failed = None
+        self.errors.append(f"FMU reloaded after: {failed}")
 
     def shutdown(self) -> None:
         if self.lifecycle == FINALIZED:
@@ -145,9 +204,13 @@ class Gateway:
             self.failsafe.disarm("shut down")
             self.commands = self.shaper.zero()
             self._send_raw_command(self.commands)
+            self.output = Output.ZERO
+            self._send_joint_command(self._clock(), Output.ZERO)
         self.lifecycle = FINALIZED
         self._stop = True
         self.fmu.free()
+        if self.planner is not None:
+            self.planner.free()
         if self._own_bus and self.bus is not None:
             _close(self.bus)
         if self._own_mav and self.mavlinks:
@@ -185,21 +248,28 @@ class Gateway:
             self._t0 = now
         dt = self.config.rates.period
         self.stats["cycles"] += 1
+        if self.recorder is not None:
+            self.recorder.begin_cycle(now)
         self._read_can(now)
         self._read_mavlink(now)
         self.failed_escs = self.watchdog.failed(now)
         if self.lifecycle == ACTIVE:
             self.failsafe.update(self._conditions(now))
         targets = [0.0] * self.config.esc_count
-        if self.failsafe.output_allowed:
+        if self._output_mode() is not Output.ZERO:
             targets = self._step_fmu(dt)
-        if self.failsafe.output_allowed:
+        self.output = self._output_mode()  # again: the step may have failed (NaN, FMU error)
+        if self.output is not Output.ZERO:
             self.commands = self.shaper.shape(targets, dt)
         else:
             self.commands = self.shaper.zero()
         self._send_raw_command(self.commands)
+        self._send_joint_command(now, self.output)
+        self._send_attitude_target(now, self.output)
         self._send_periodic(now)
         self._last_now = now
+        if self.recorder is not None:
+            self.recorder.end_cycle()
         return list(self.commands)
 
     # ----------------------------------------------------------------------------- safety
@@ -210,14 +280,66 @@ class Gateway:
         c = self.freshness.problems(now)
         if self.fmu_failed:
             c.append(self.fmu_failed)
+        if self.gcs_freshness is not None and self.gcs_freshness.problems(now):
+            ids = sorted(self.config.mavlink.gcs_system_ids)
+            c.append(f"{GCS_LOST}: no HEARTBEAT from system ids {ids} within "
+                     f"{self.config.safety.gcs_timeout:g} s")
         return c
+
+    def _output_mode(self) -> Output:
+        """RUN / HOLD / ZERO (safety.output_mode); latches the hold pose on the entry into a hold."""
+        mode = output_mode(self.failsafe.state, self.failsafe.reasons, self.config.safety.failsafe_action)
+        if mode is Output.HOLD and self.hold_pose is None:
+            self._latch_hold()
+        return mode
+
+    def _measured_axes(self) -> dict[int, float]:
+        """Task axis (1-based) -> the latest measurement, for the axes fed by a sensor (eta[k], q[j])."""
+        out = {}
+        for k in range(1, 7):
+            v = self.values.get(f"eta[{k}]")
+            if v is not None:
+                out[k] = v
+        for j in range(1, len(self.setpoint.get("xi_d", ())) - 5):
+            v = self.values.get(f"q[{j}]")
+            if v is not None:
+                out[6 + j] = v
+        return out
+
+    def _latch_hold(self) -> None:
+        xi_d = self.setpoint["xi_d"]
+        self.hold_pose = gl.hold_setpoint(xi_d, self._measured_axes())
+        n = len(xi_d)
+        self.setpoint = {"xi_d": list(self.hold_pose), "xidot_d": [0.0] * n, "xiddot_d": [0.0] * n}
+        self.trajectory = None
+        self._setpoint_dirty = True
+        self.errors.append("failsafe hold: holding " + ", ".join(f"{x:.3f}" for x in self.hold_pose))
+
+    def _setpoint_inputs(self) -> dict[str, float]:
+        """The set point to write this step (empty when it has not changed since the last one)."""
+        tr = self.trajectory
+        if tr is not None:
+            xi, xd, xdd = tr.sample()
+            self.setpoint = {"xi_d": xi, "xidot_d": xd, "xiddot_d": xdd}
+            self._setpoint_dirty = True
+        if not self._setpoint_dirty:
+            return {}
+        out = {}
+        for p, names in self.fmu.setpoint_names.items():
+            out.update(zip(names, self.setpoint[p]))
+        return out
 
     def _step_fmu(self, dt: float) -> list[float]:
         targets = [0.0] * self.config.esc_count
         try:
             self.fmu.set_thrusters_enabled({o.thruster: o.esc_index not in self.failed_escs
                                             for o in self.config.outputs})
-            out = self.fmu.step({k: self.values[k] for k in self.freshness.timeouts}, dt)
+            inputs = {k: self.values[k] for k in self.freshness.timeouts}
+            inputs.update(self._setpoint_inputs())
+            out = self.fmu.step(inputs, dt)
+            self._setpoint_dirty = False
+            if self.trajectory is not None:
+                self.trajectory.advance(dt)  # after its end a move keeps giving its target, at rest
         except (FmuError, KeyError) as exc:
             self.fmu_failed = f"FMU error: {exc}"
             self.errors.append(self.fmu_failed)
@@ -247,7 +369,12 @@ class Gateway:
             if msg is None:
                 break
             self.stats["can_frames"] += 1
+            if self.recorder is not None:
+                self.recorder.can_rx(msg)
             try:
+                if self._vesc is not None:
+                    self._read_vesc(msg, now)
+                    continue
                 res = self.reassembler.feed(msg.arbitration_id, bytes(msg.data), now) \
                     if msg.is_extended_id and not msg.is_remote_frame and not msg.is_error_frame else None
                 if isinstance(res, dc.Rejected):
@@ -267,13 +394,35 @@ class Gateway:
     def _send(self, frames) -> None:
         for can_id, data in frames:
             try:
-                self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=True), timeout=0.0)
+                m = can.Message(arbitration_id=can_id, data=data, is_extended_id=True)
+                self.bus.send(m, timeout=0.0)
+                if self.recorder is not None:
+                    self.recorder.can_tx(m)
             except Exception as exc:
                 self._error("can_errors", f"CAN send: {exc!r}")
                 return
 
+    def _read_vesc(self, msg, now: float) -> None:
+        """can.esc_protocol = "vesc": STATUS (command 9) refreshes the watchdog of its controller id;
+        a STATUS of the wrong length is counted as rejected; other VESC traffic is ignored."""
+        if not msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            return
+        st = vesc.decode(msg.arbitration_id, bytes(msg.data))
+        if isinstance(st, vesc.Status):
+            self.stats["esc_status"] += 1
+            self.watchdog.seen(st.controller_id, now)
+        elif st is None and (msg.arbitration_id >> 8) == vesc.STATUS and msg.arbitration_id <= 0xFFFF:
+            self.stats["can_rejected"] += 1
+
     def _send_raw_command(self, commands: Sequence[float]) -> None:
+        """This cycle's ESC commands: one DroneCAN RawCommand transfer, or (can.esc_protocol = "vesc")
+        one SET_RPM / SET_CURRENT frame per mapped VESC controller id."""
         if self.bus is None:
+            return
+        if self._vesc is not None:
+            v = self._vesc
+            self._send(vesc.encode_commands(((i, commands[i]) for i in self._vesc_ids), v.command,
+                                            v.max_erpm, v.max_current))
             return
         cmd = [dc.commands_from_normalised(c) for c in commands]
         self._send(dc.encode_raw_command(cmd, source_node_id=self.config.can.node_id,
@@ -292,6 +441,9 @@ class Gateway:
                 if msg is None:
                     break
                 self.stats["mav_messages"] += 1
+                if self.recorder is not None:
+                    self.recorder.mav_rx(conn, msg)
+
                 try:
                     self._handle(conn, msg, now)
                 except Exception as exc:
@@ -302,14 +454,25 @@ class Gateway:
         if kind == "COMMAND_LONG":
             self._command_long(conn, msg, now)
             return
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._goal(msg)
+            return
+        if kind == "HEARTBEAT":
+            if self.gcs_freshness is not None and msg.get_srcSystem() in self.config.mavlink.gcs_system_ids:
+                self.gcs_freshness.mark("gcs", now)
+            return
+        if kind == "BAD_DATA":
+            self._bad_data(msg)
+            return
         inputs = self._by_message.get(kind)
         if not inputs:
             return
+        fields = odo = None
         if kind == "JOINT_STATE":
             js = gm.read_joint_state(msg)
             fields = {"position": js.position, "velocity": js.velocity, "effort": js.effort}
-        else:
-            fields = None
+        elif kind == "ODOMETRY":
+            odo = gm.odometry_values(msg)
         new = {}
         for i in inputs:
             if fields is not None:
@@ -318,16 +481,77 @@ class Gateway:
                     self.stats["sensor_rejected"] += 1
                     continue
                 raw = arr[i.index]
+            elif odo is not None:
+                raw = odo.get((i.field, i.index))
+                if raw is None:  # not in a usable frame (gm.odometry_values)
+                    self.stats["sensor_rejected"] += 1
+                    continue
             else:
                 raw = getattr(msg, i.field)
             v = float(raw) * i.scale + i.offset
-            if not math.isfinite(v):  # a NaN never reaches the FMU; the input goes stale instead
-                self.stats["sensor_rejected"] += 1
+            if not (i.lo <= v <= i.hi):  # a NaN or an implausible value (inputs[].range) never reaches
+                self.stats["sensor_rejected"] += 1  # the FMU; the input goes stale instead
                 continue
             new[i.fmu] = v
         for name, v in new.items():
             self.values[name] = v
             self.freshness.mark(name, now)
+
+    def _bad_data(self, msg) -> None:
+        """Count what MAVLink 2 signing rejected (pymavlink hands it over as BAD_DATA)."""
+        if self.config.mavlink.signing is None or "signature" not in str(getattr(msg, "reason", "")):
+            return
+        msg_id = gm.frame_message_id(bytes(msg.data))
+        key = {_MSG_COMMAND_LONG: "signing_rejected_commands",
+               _MSG_SET_POSITION_TARGET_LOCAL_NED: "signing_rejected_goals"}.get(msg_id, "signing_rejected_other")
+        src = gm.frame_source(bytes(msg.data))
+        self._error(key, f"MAVLink message {msg_id} from system {src[0] if src else '?'} rejected: "
+                         f"unsigned or wrongly signed")
+
+    def _goal(self, msg) -> None:
+        m = self.config.mavlink
+        if msg.target_system != m.system_id or msg.target_component not in (0, m.component_id):
+            return  # not for us
+        src = msg.get_srcSystem()
+        if src not in m.gcs_system_ids:
+            self._error("goal_denied", f"goal from system {src} ignored: not a ground station")
+            return
+        pc = self.config.planner
+        why = None
+        if pc is None:
+            why = "no [planner] configured"
+        elif self.failsafe.state is State.FAILSAFE:
+            why = "in failsafe (" + "; ".join(self.failsafe.reasons) + ")"
+        else:
+            try:
+                goal = gl.goal_from_target(msg.coordinate_frame, msg.type_mask, msg.x, msg.y, msg.z, msg.yaw,
+                                           pc.mode)
+            except gl.GoalError as exc:
+                why = str(exc)
+        if why is not None:
+            self._error("goal_rejected", f"goal from system {src} rejected: {why}")
+            return
+        xi_d = self.setpoint["xi_d"]
+        try:
+            if pc.mode == "vehicle":
+                targets = gl.vehicle_targets(goal, xi_d)
+                if self.planner is not None:
+                    self.planner.start(xi_d, targets=targets)
+                    self.trajectory = self.planner
+                else:
+                    self.trajectory = gl.MinJerkMove(xi_d, targets, pc.duration)
+            else:
+                xi0 = list(xi_d)
+                for axis, v in self._measured_axes().items():
+                    xi0[axis - 1] = v
+                self.planner.start(xi0, ee_goal=(goal.x, goal.y, goal.z))
+                self.trajectory = self.planner
+        except FmuError as exc:
+            self.trajectory = None
+            self.fmu_failed = f"FMU error: {exc}"
+            self._error("goal_rejected", f"goal from system {src} rejected: {exc}")
+            return
+        self.stats["goals"] += 1
 
     def _command_long(self, conn, msg, now: float) -> None:
         d = self.arming.decide(msg.get_srcSystem(), msg.target_system, msg.target_component,
@@ -350,6 +574,43 @@ class Gateway:
         conn.mav.send(self.dialect.MAVLink_command_ack_message(
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
+    # ----------------------------------------------------------------------------- per cycle
+    def _time_boot_ms(self, now: float) -> int:
+        return int((now - (self._t0 if self._t0 is not None else now)) * 1000) & 0xFFFFFFFF
+
+    def _mav_send_all(self, msg) -> None:
+        for conn in self.mavlinks or ():
+            try:
+                conn.mav.send(msg)
+            except Exception as exc:
+                self._error("mav_errors", f"MAVLink send {msg.get_type()}: {exc!r}")
+
+    def _send_joint_command(self, now: float, mode: Output) -> None:
+        """JOINT_COMMAND (torque mode) with the FMU's joint torques; zeros unless RUN or HOLD."""
+        jc = self.config.joint_command
+        if jc is None or not self.mavlinks:
+            return
+        if mode is Output.ZERO:
+            values = [0.0] * len(jc.outputs)
+        else:
+            values = [float(self.outputs[n]) for n in jc.outputs]
+        self._mav_send_all(gm.joint_command_message(self.dialect, self._time_boot_ms(now), jc.target_system,
+                                                    jc.target_component, gm.MODE_TORQUE, values))
+
+    def _send_attitude_target(self, now: float, mode: Output) -> None:
+        """SET_ATTITUDE_TARGET of the set point this cycle (RUN or HOLD only): q of xi_d[4..6],
+        body rates T^-1 xidot_d[4..6]; thrust not used (type_mask THROTTLE_IGNORE, thrust 0)."""
+        at = self.config.attitude_target
+        if at is None or mode is Output.ZERO or not self.mavlinks:
+            return
+        xi, xd = self.setpoint["xi_d"], self.setpoint["xidot_d"]
+        phi, theta, psi = xi[3], xi[4], xi[5]
+        q = att.quaternion_from_euler(phi, theta, psi)
+        p, qq, r = att.body_rates_from_euler_rates(phi, theta, xd[3], xd[4], xd[5])
+        self._mav_send_all(self.dialect.MAVLink_set_attitude_target_message(
+            self._time_boot_ms(now), at.target_system, at.target_component, ATTITUDE_TARGET_THROTTLE_IGNORE,
+            list(q), p, qq, r, 0.0))
+
     # ----------------------------------------------------------------------------- periodic
     def _send_periodic(self, now: float) -> None:
         r = self.config.rates
@@ -360,7 +621,7 @@ class Gateway:
                 dc.HEALTH_WARNING if st is not State.FAILSAFE else dc.HEALTH_ERROR
             ns = dc.NodeStatus(int(now - self._t0) & 0xFFFFFFFF, health, dc.MODE_OPERATIONAL, 0,
                                {State.DISARMED: 0, State.ARMED: 1, State.FAILSAFE: 2}[st])
-            if self.bus is not None:
+            if self.bus is not None and self._vesc is None:  # no DroneCAN traffic on a VESC bus
                 self._send(dc.encode_node_status(ns, source_node_id=self.config.can.node_id,
                                                  transfer_id=self._tid["node"]))
                 self._tid["node"] = dc.next_transfer_id(self._tid["node"])
@@ -390,7 +651,8 @@ class Gateway:
         for o in self.config.outputs:
             if o.esc_index in self.failed_escs:
                 failed |= 1 << (o.thruster - 1)
-        state = 3 if not armed else (1 if failed else 0)  # UVMS_FAILSAFE_STATE
+        # UVMS_FAILSAFE_STATE: NONE 0, DEGRADED 1, HOLD 2, OUTPUTS_ZERO 3
+        state = 2 if self.output is Output.HOLD else 3 if not armed else (1 if failed else 0)
         conn.mav.send(gm.controller_status_message(d, int((now - self._t0) * 1000) & 0xFFFFFFFF, ctype,
                                                    state, d_hat, e, failed & 0xFFFF))
 

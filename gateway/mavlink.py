@@ -309,6 +309,66 @@ def read_controller_status(msg) -> ControllerStatus:
                             tuple(msg.d_hat), tuple(msg.e), msg.thruster_failed)
 
 
+#: MAV_FRAME values ODOMETRY is read in (common.xml)
+MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_BODY_FRD = 12
+MAV_FRAME_LOCAL_FRD = 20
+ODOMETRY_POSE_FRAMES = (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD)
+
+
+def odometry_values(msg) -> dict[tuple[str, int | None], float]:
+    """The usable fields of a received ODOMETRY, keyed (field, index) as an input source names them.
+
+    * pose ``x, y, z``, ``q[0..3]`` and ``roll, pitch, yaw`` (derived from q by
+      gateway.attitude.euler_from_quaternion): only when ``frame_id`` is MAV_FRAME_LOCAL_NED (1) or
+      MAV_FRAME_LOCAL_FRD (20); roll / pitch / yaw only when q is finite with a norm > 0 (MAVLink
+      sends q[0] = NaN for "unknown");
+    * linear velocity ``vx, vy, vz``: only when ``child_frame_id`` is MAV_FRAME_BODY_FRD (12), i.e.
+      body-frame velocity, the FMU's nu[1..3]. Any other velocity frame is left out (a velocity in
+      the local frame is not body velocity; no rotation is done here);
+    * ``rollspeed, pitchspeed, yawspeed``: always (body rates by definition of the message).
+
+    Values are returned as received (possibly NaN: the caller rejects non-finite values).
+    """
+    from .attitude import euler_from_quaternion
+
+    out: dict[tuple[str, int | None], float] = {("rollspeed", None): msg.rollspeed,
+                                                ("pitchspeed", None): msg.pitchspeed,
+                                                ("yawspeed", None): msg.yawspeed}
+    if msg.child_frame_id == MAV_FRAME_BODY_FRD:
+        out.update({("vx", None): msg.vx, ("vy", None): msg.vy, ("vz", None): msg.vz})
+    if msg.frame_id in ODOMETRY_POSE_FRAMES:
+        out.update({("x", None): msg.x, ("y", None): msg.y, ("z", None): msg.z})
+        q = list(msg.q)
+        for i in range(4):
+            out[("q", i)] = q[i]
+        try:
+            roll, pitch, yaw = euler_from_quaternion(q)
+        except ValueError:
+            pass
+        else:
+            out.update({("roll", None): roll, ("pitch", None): pitch, ("yaw", None): yaw})
+    return out
+
+
+def frame_message_id(data: bytes) -> int | None:
+    """Message id in the header of a raw MAVLink frame (v2: 24 bits at bytes 7..9, v1: byte 5)."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return None
+
+
+def frame_source(data: bytes) -> tuple[int, int] | None:
+    """(system id, component id) in the header of a raw MAVLink frame."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[5], data[6]
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[3], data[4]
+    return None
+
+
 def pack(mav, msg) -> bytes:
     """Wire bytes of msg from this MAVLink instance (advances its sequence number; signs if enabled)."""
     buf = msg.pack(mav)

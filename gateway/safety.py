@@ -9,6 +9,8 @@
   is immediate (failsafe never waits for the slew limiter).
 * :class:`EscWatchdog` - an ESC whose esc.Status has not arrived within its timeout is failed; it
   recovers when its telemetry comes back.
+* :func:`output_mode` - RUN, HOLD or ZERO from the state, the reasons and the configured
+  failsafe action (:func:`hold_possible`: only a lost ground station can be held).
 * :class:`ArmingPolicy` - MAV_CMD_COMPONENT_ARM_DISARM in a COMMAND_LONG is obeyed only from the
   configured ground-station system ids and only when addressed to us.
 """
@@ -114,6 +116,36 @@ class FailsafeMachine:
             if new:
                 self.reasons += new
                 del self.reasons[:-16]
+
+
+#: Failsafe reasons a "hold" can answer: the vehicle still knows where it is and the FMU works.
+GCS_LOST = "ground station lost"
+HOLD_REASONS = (GCS_LOST,)
+
+
+class Output(str, enum.Enum):
+    """What the gateway does with the thrusters in a cycle."""
+
+    RUN = "run"  # armed: the FMU tracks the set point
+    HOLD = "hold"  # failsafe with failsafe_action = "hold": the FMU tracks the pose latched at entry
+    ZERO = "zero"  # disarmed or failsafe: every command 0 at once
+
+
+def hold_possible(reasons: Sequence[str]) -> bool:
+    """A hold needs fresh sensors and a working FMU: every reason must be one of HOLD_REASONS
+    (a stale or missing input, a non-finite FMU output or an FMU error make it impossible)."""
+    return bool(reasons) and all(r.startswith(HOLD_REASONS) for r in reasons)
+
+
+def output_mode(state: "State", reasons: Sequence[str], failsafe_action: str) -> Output:
+    """RUN when armed; HOLD in a failsafe whose reasons allow it when failsafe_action is "hold";
+    ZERO otherwise (disarmed, failsafe_action "zero", or a reason a hold cannot answer). Reasons
+    only accumulate in a failsafe, so once ZERO a failsafe stays ZERO until armed again."""
+    if state is State.ARMED:
+        return Output.RUN
+    if state is State.FAILSAFE and failsafe_action == "hold" and hold_possible(reasons):
+        return Output.HOLD
+    return Output.ZERO
 
 
 def nan_outputs(values: Mapping[str, float]) -> list[str]:

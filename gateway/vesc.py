@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass
+from typing import Iterable
 
 SET_CURRENT = 1
 SET_RPM = 3
@@ -141,3 +142,19 @@ def decode(can_id_: int, data: bytes) -> SetCurrent | SetRpm | Status | None:
     except (TypeError, ValueError, struct.error):
         return None
     return None
+
+
+def encode_commands(commands: Iterable[tuple[int, float]], command: str, max_erpm: float = math.nan,
+                    max_current: float = math.nan) -> list[Frame]:
+    """The gateway's frames of one cycle: for each (controller_id, normalised command in [-1, 1]),
+    SET_RPM of ``c * max_erpm`` (command "rpm") or SET_CURRENT of ``c * max_current`` A (command
+    "current"), truncated toward zero as the firmware's senders do."""
+    if command == "rpm":
+        if not (max_erpm > 0 and math.isfinite(max_erpm)):
+            raise ValueError(f"max_erpm: expected a finite number > 0, got {max_erpm!r}")
+        return [encode_set_rpm(cid, c * max_erpm) for cid, c in commands]
+    if command == "current":
+        if not (max_current > 0 and math.isfinite(max_current)):
+            raise ValueError(f"max_current: expected a finite number > 0, got {max_current!r}")
+        return [encode_set_current(cid, c * max_current) for cid, c in commands]
+    raise ValueError(f"command: expected 'rpm' or 'current', got {command!r}")

@@ -58,3 +58,25 @@ def test_gateway_command_with_a_bad_config_is_a_user_error(tmp_path, capsys):
     assert main(["gateway", "--config", str(p)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("uvms: error:") and "loop_hz" in err and "Traceback" not in err
+
+
+def test_gateway_records_and_replay_reproduces_it(tmp_path, tmp_path_factory, capsys):
+    fmu = build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
+    cfg = _config(tmp_path, fmu, "cli_rec")
+    rec = tmp_path / "rec"
+    assert main(["gateway", "--config", str(cfg), "--cycles", "25", "--record", str(rec), "--quiet"]) == 0
+    assert {p.name for p in rec.iterdir()} == {"meta.json", "can.log", "mavlink.tlog", "cycles.jsonl"}
+    assert main(["replay", str(rec)]) == 0
+    out = capsys.readouterr().out
+    assert "25 cycles replayed" in out and "identical" in out
+    # [recording] in the configuration does the same, here as ASC
+    text = cfg.read_text() + '\n[recording]\npath = "rec_cfg"\nformat = "asc"\n'
+    cfg.write_text(text)
+    assert main(["gateway", "--config", str(cfg), "--cycles", "5", "--quiet"]) == 0
+    assert (tmp_path / "rec_cfg" / "can.asc").is_file()
+    assert main(["replay", str(rec), str(tmp_path / "rec_cfg")]) == 0
+    assert "2 of 2 recordings reproduced exactly" in capsys.readouterr().out
+    # recording into a directory that holds a recording already is a user error
+    assert main(["gateway", "--config", str(cfg), "--cycles", "5", "--record", str(rec)]) == 2
+    assert "holds a recording already" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path / "nothing")]) == 2

@@ -114,3 +114,27 @@ def test_arming_policy():
     assert p.decide(255, 1, 5, arm, 1.0) is ArmDecision.IGNORE  # another component
     assert p.decide(255, 1, 1, 176, 1.0) is ArmDecision.IGNORE  # not arm / disarm
     assert p.decide(255, 1, 1, arm, 0.5) is ArmDecision.IGNORE
+
+
+def test_output_mode_hold_only_for_a_lost_ground_station():
+    from gateway.safety import GCS_LOST, Output, hold_possible, output_mode
+
+    gcs = f"{GCS_LOST}: no HEARTBEAT from system ids [255] within 3 s"
+    stale = "stale input eta[4]: last received 0.210 s ago, timeout 0.2 s"
+    assert hold_possible([gcs]) and not hold_possible([]) and not hold_possible([gcs, stale])
+    assert not hold_possible(["non-finite FMU output esc[2]"]) and not hold_possible(["FMU error: x"])
+    for action in ("zero", "hold"):
+        assert output_mode(State.ARMED, [], action) is Output.RUN
+        assert output_mode(State.DISARMED, ["disarmed"], action) is Output.ZERO
+        assert output_mode(State.FAILSAFE, [stale], action) is Output.ZERO
+        assert output_mode(State.FAILSAFE, [gcs, stale], action) is Output.ZERO
+    assert output_mode(State.FAILSAFE, [gcs], "zero") is Output.ZERO
+    assert output_mode(State.FAILSAFE, [gcs], "hold") is Output.HOLD
+    # reasons accumulate in a failsafe: a hold that meets a stale input falls back to zero for good
+    m = FailsafeMachine()
+    m.arm()
+    m.update([gcs])
+    assert output_mode(m.state, m.reasons, "hold") is Output.HOLD
+    m.update([stale])
+    m.update([gcs])
+    assert output_mode(m.state, m.reasons, "hold") is Output.ZERO

@@ -10,6 +10,8 @@
     uvms ssp [SCENARIO] [--out FILE]             the SSP of planner, controller and plant (FMI 2)
     uvms demo                                    the paper's two experiments, all controllers
     uvms tune-grid                               the fair tuning protocol (writes tuned_gains.toml)
+    uvms gateway --config FILE                   the bus gateway (gateway/cli.py, docs/gateway.md)
+    uvms replay RECORDING                        re-run the FMU on a gateway recording, compare commands
 
 User errors (bad files, unknown names, impossible states) print one line and exit with status 2.
 """
@@ -26,7 +28,7 @@ from .errors import UVMSError
 
 DEMO_SCENARIOS = ("exp1_heading", "exp2_end_effector")
 # Modules with a ``register(subparsers) -> {command: handler(args) -> exit status}`` function.
-PLUGINS: tuple[str, ...] = ()
+PLUGINS: tuple[str, ...] = ("gateway.cli",)
 
 
 def _controllers(arg: str | None) -> list[str]:
@@ -134,9 +136,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--step", type=float, default=None, help="communication step in the SSD (s)")
     p.add_argument("--fmus", type=Path, default=None, help="folder of `uvms build` (default build/fmus)")
     p.add_argument("--out", type=Path, default=None, help="the .ssp file (default build/ssp/<name>.ssp)")
-    p = sub.add_parser("gateway", help="run the bus gateway (gateway/example.toml, docs/gateway.md)")
-    p.add_argument("--config", required=True, type=Path, help="gateway TOML file")
-    p.add_argument("--cycles", type=int, default=None, help="stop after this many cycles (tests)")
     handlers = {}
     for module in PLUGINS:  # subcommands that live with their feature: register(sub) -> {name: run(args)}
         handlers.update(importlib.import_module(module).register(sub))
@@ -211,22 +210,8 @@ def main(argv: list[str] | None = None) -> int:
             out = args.out or Path("build/ssp") / f"{name}.ssp"
             path = write_ssp(out, sc, args.controller, gains, fmu_dir=args.fmus, step=args.step)
             print(f"SSP: {path}")
-        elif args.cmd == "gateway":
-            from gateway.config import load_config
-            from gateway.loop import Gateway
-
-            gw = Gateway(load_config(args.config))
-            gw.configure()
-            print(f"uvms gateway: configured from {args.config}; waiting for sensors and an arm "
-                  f"command (Ctrl-C stops)", flush=True)
-            try:
-                gw.run(cycles=args.cycles)
-            except KeyboardInterrupt:
-                pass
-            finally:
-                gw.shutdown()
-            print(f"uvms gateway: stopped, state {gw.state.name if hasattr(gw.state, 'name') else gw.state}")
     except UVMSError as exc:
+
         print(f"uvms: error: {exc}", file=sys.stderr)
         return 2
     return 0

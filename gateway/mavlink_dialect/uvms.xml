@@ -50,10 +50,10 @@
         <description>Running with failed thrusters excluded from the allocation (see thruster_failed).</description>
       </entry>
       <entry value="2" name="UVMS_FAILSAFE_STATE_HOLD">
-        <description>Goal stream lost: holding the last pose.</description>
+        <description>Failsafe hold: the ground station is lost; the controller holds the pose latched at the failsafe's entry (sensors fresh).</description>
       </entry>
       <entry value="3" name="UVMS_FAILSAFE_STATE_OUTPUTS_ZERO">
-        <description>Outputs forced to zero (bus, ESC or controller fault).</description>
+        <description>Outputs forced to zero: disarmed, or a failsafe (stale sensor, controller fault, lost ground station without hold).</description>
       </entry>
     </enum>
   </enums>
