@@ -12,6 +12,9 @@
     uvms tune-grid                               the fair tuning protocol (writes tuned_gains.toml)
     uvms gateway --config FILE                   the bus gateway (gateway/cli.py, docs/gateway.md)
     uvms replay RECORDING                        re-run the FMU on a gateway recording, compare commands
+    uvms campaign SPEC [--workers N]             a robustness campaign on Dask (docs/campaigns.md)
+    uvms campaign-report SPEC                    its report: distributions, success rates, paired tests
+    uvms tune                                    gain tuning with scipy.optimize (same procedure for all)
 
 User errors (bad files, unknown names, impossible states) print one line and exit with status 2.
 """
@@ -28,7 +31,7 @@ from .errors import UVMSError
 
 DEMO_SCENARIOS = ("exp1_heading", "exp2_end_effector")
 # Modules with a ``register(subparsers) -> {command: handler(args) -> exit status}`` function.
-PLUGINS: tuple[str, ...] = ("gateway.cli",)
+PLUGINS: tuple[str, ...] = ("uvms_fmu.campaign_cli", "gateway.cli")
 
 
 def _controllers(arg: str | None) -> list[str]:
