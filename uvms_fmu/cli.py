@@ -15,6 +15,7 @@
     uvms campaign SPEC [--workers N]             a robustness campaign on Dask (docs/campaigns.md)
     uvms campaign-report SPEC                    its report: distributions, success rates, paired tests
     uvms tune                                    gain tuning with scipy.optimize (same procedure for all)
+    uvms hil run SCENARIO                        the HIL bench and the gateway end to end (docs/hil.md)
 
 User errors (bad files, unknown names, impossible states) print one line and exit with status 2.
 """
@@ -31,7 +32,7 @@ from .errors import UVMSError
 
 DEMO_SCENARIOS = ("exp1_heading", "exp2_end_effector")
 # Modules with a ``register(subparsers) -> {command: handler(args) -> exit status}`` function.
-PLUGINS: tuple[str, ...] = ("uvms_fmu.campaign_cli", "gateway.cli")
+PLUGINS: tuple[str, ...] = ("uvms_fmu.campaign_cli", "gateway.cli", "hil.cli")
 
 
 def _controllers(arg: str | None) -> list[str]:
