@@ -111,6 +111,8 @@ class SafetyConfig:
     esc_timeout: float  # s without esc.Status -> thruster failed
     failsafe_action: str = "zero"  # "zero" | "hold"
     gcs_timeout: float | None = None  # s without a ground-station HEARTBEAT -> failsafe (None: off)
+    stall_timeout: float | None = None  # s of rpm 0 at |command| >= stall_command -> thruster failed
+    stall_command: float = 0.15  # normalised command above which a motor must turn
 
 
 @dataclass(frozen=True)
@@ -166,6 +168,7 @@ class InputMap:
     timeout: float
     lo: float = -math.inf  # plausible range of the value (after scale and offset); outside: rejected
     hi: float = math.inf
+    freeze_timeout: float | None = None  # s of a bit-identical value -> failsafe (None: not checked)
 
     @property
     def source(self) -> str:
@@ -347,14 +350,17 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
 
     # [safety]
     s = r.table(data, "safety")
-    r.unknown(s, ("max_command", "slew_rate", "esc_timeout", "failsafe_action", "gcs_timeout"), "safety.")
+    r.unknown(s, ("max_command", "slew_rate", "esc_timeout", "failsafe_action", "gcs_timeout",
+                  "stall_timeout", "stall_command"), "safety.")
     action = r.get(s, "failsafe_action", "safety.", "str", "zero")
     if action not in FAILSAFE_ACTIONS:
         raise r.err("safety.failsafe_action", f"one of {list(FAILSAFE_ACTIONS)}", action)
     safety = SafetyConfig(r.get(s, "max_command", "safety.", "float", 1.0, lo=0, hi=1, lo_open=True),
                           r.get(s, "slew_rate", "safety.", "float", lo=0, lo_open=True),
                           r.get(s, "esc_timeout", "safety.", "float", lo=0, lo_open=True),
-                          action, r.get(s, "gcs_timeout", "safety.", "float", None, lo=0, lo_open=True))
+                          action, r.get(s, "gcs_timeout", "safety.", "float", None, lo=0, lo_open=True),
+                          r.get(s, "stall_timeout", "safety.", "float", None, lo=0, lo_open=True),
+                          r.get(s, "stall_command", "safety.", "float", 0.15, lo=0, hi=1, lo_open=True))
     if safety.esc_timeout < rates.period:
         raise r.err("safety.esc_timeout", f"at least one loop period ({rates.period:g} s)", safety.esc_timeout)
     if safety.gcs_timeout is not None and safety.gcs_timeout < rates.period:
@@ -397,7 +403,7 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
         pre = f"inputs[{i}]."
         if not isinstance(o, dict):
             raise r.err(f"inputs[{i}]", "a table", o)
-        r.unknown(o, ("fmu", "source", "timeout", "scale", "offset", "range"), pre)
+        r.unknown(o, ("fmu", "source", "timeout", "scale", "offset", "range", "freeze_timeout"), pre)
         name = r.get(o, "fmu", pre, "str")
         if not _FMU_IN_RE.match(name):
             raise r.err(pre + "fmu", "an FMU input name such as 'eta[4]'", name)
@@ -429,7 +435,7 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
                 raise r.err(pre + "range", f"a range that overlaps what the FMU accepts {DEFAULT_RANGES[name]}", rg)
         ins.append(InputMap(name, msg, fld, None if index is None else int(index),
                             r.get(o, "scale", pre, "float", 1.0), r.get(o, "offset", pre, "float", 0.0),
-                            timeout, lo, hi))
+                            timeout, lo, hi, r.get(o, "freeze_timeout", pre, "float", None, lo=0, lo_open=True)))
 
     # [joint_command]
     jc = None

@@ -45,7 +45,7 @@ from . import vesc
 from .config import GatewayConfig
 from .fmu_host import FmuError, FmuHost, PlannerHost
 from .safety import (GCS_LOST, ArmDecision, ArmingPolicy, CommandShaper, EscWatchdog, FailsafeMachine,
-                     FreshnessTracker, Output, State, nan_outputs, output_mode)
+                     FreshnessTracker, Output, State, nan_outputs, output_mode, FreezeTracker, StallDetector)
 
 UNCONFIGURED, INACTIVE, ACTIVE, FINALIZED = "unconfigured", "inactive", "active", "finalized"
 MAX_FRAMES_PER_CYCLE = 2000
@@ -76,6 +76,10 @@ class Gateway:
         self.fmu = FmuHost(config)
         self.reassembler = dc.Reassembler()
         self.freshness = FreshnessTracker({i.fmu: i.timeout for i in config.inputs})
+        self.freeze = FreezeTracker({i.fmu: i.freeze_timeout for i in config.inputs if i.freeze_timeout})
+        sc = config.safety
+        self.stall = StallDetector([o.esc_index for o in config.outputs], sc.stall_timeout,
+                                   sc.stall_command) if sc.stall_timeout is not None else None
         self.failsafe = FailsafeMachine()
         self.shaper = CommandShaper(config.esc_count, config.safety.max_command, config.safety.slew_rate)
         self.watchdog = EscWatchdog([o.esc_index for o in config.outputs], config.safety.esc_timeout)
@@ -169,6 +173,9 @@ class Gateway:
             return refused
         self.shaper.zero()
         self.hold_pose = None
+        if self.stall is not None:
+            self.stall.reset()  # a stalled thruster gets another chance with every arming
+        self.freeze.restart(now)
         self.lifecycle = ACTIVE
         return []
 
@@ -253,6 +260,8 @@ class Gateway:
         self._read_can(now)
         self._read_mavlink(now)
         self.failed_escs = self.watchdog.failed(now)
+        if self.stall is not None:
+            self.failed_escs |= self.stall.stalled(now)
         if self.lifecycle == ACTIVE:
             self.failsafe.update(self._conditions(now))
         targets = [0.0] * self.config.esc_count
@@ -278,6 +287,8 @@ class Gateway:
 
     def _conditions(self, now: float) -> list[str]:
         c = self.freshness.problems(now)
+        if self.lifecycle == ACTIVE:  # frozen inputs matter while armed (see activate())
+            c += self.freeze.problems(now)
         if self.fmu_failed:
             c.append(self.fmu_failed)
         if self.gcs_freshness is not None and self.gcs_freshness.problems(now):
@@ -384,6 +395,7 @@ class Gateway:
                     if st is not None:
                         self.stats["esc_status"] += 1
                         self.watchdog.seen(st.esc_index, now)
+                        self._stall_report(st.esc_index, st.rpm, now)
             except Exception as exc:
                 self._error("can_errors", f"CAN frame {msg!r}: {exc!r}")
         try:
@@ -402,6 +414,10 @@ class Gateway:
                 self._error("can_errors", f"CAN send: {exc!r}")
                 return
 
+    def _stall_report(self, esc_index: int, rpm: float, now: float) -> None:
+        if self.stall is not None and 0 <= esc_index < len(self.commands):
+            self.stall.update(esc_index, rpm, self.commands[esc_index], now)
+
     def _read_vesc(self, msg, now: float) -> None:
         """can.esc_protocol = "vesc": STATUS (command 9) refreshes the watchdog of its controller id;
         a STATUS of the wrong length is counted as rejected; other VESC traffic is ignored."""
@@ -411,6 +427,7 @@ class Gateway:
         if isinstance(st, vesc.Status):
             self.stats["esc_status"] += 1
             self.watchdog.seen(st.controller_id, now)
+            self._stall_report(st.controller_id, st.erpm, now)
         elif st is None and (msg.arbitration_id >> 8) == vesc.STATUS and msg.arbitration_id <= 0xFFFF:
             self.stats["can_rejected"] += 1
 
@@ -496,6 +513,7 @@ class Gateway:
         for name, v in new.items():
             self.values[name] = v
             self.freshness.mark(name, now)
+            self.freeze.update(name, v, now)
 
     def _bad_data(self, msg) -> None:
         """Count what MAVLink 2 signing rejected (pymavlink hands it over as BAD_DATA)."""

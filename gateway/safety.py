@@ -223,6 +223,82 @@ class EscWatchdog:
         return {i for i in self.indices if now - self.last.get(i, -math.inf) > self.timeout}
 
 
+class StallDetector:
+    """ESC i is stalled when its telemetry has reported rpm 0 for longer than ``timeout`` while its
+    command was at least ``min_command`` (normalised, beyond the ESC's deadband) all that time: a
+    motor that does not turn although telemetry keeps coming (a blocked propeller, a burnt phase).
+    A stall latches (its thruster stays failed, commanded 0, so it cannot show that it turns again)
+    until ``reset()``, which the gateway calls when it is armed again."""
+
+    def __init__(self, esc_indices: Iterable[int], timeout: float, min_command: float):
+        if not (timeout > 0 and math.isfinite(timeout)):
+            raise ValueError(f"timeout: expected a finite number > 0, got {timeout!r}")
+        if not (0 < min_command <= 1):
+            raise ValueError(f"min_command: expected a number in (0, 1], got {min_command!r}")
+        self.indices = frozenset(esc_indices)
+        self.timeout, self.min_command = float(timeout), float(min_command)
+        self.since: dict[int, float] = {}  # ESC -> time of the first report of the current stall
+        self.latched: set[int] = set()
+
+    def update(self, esc_index: int, rpm: float, command: float, now: float) -> None:
+        """One telemetry report (rpm) of ESC esc_index, with the command the gateway sends it."""
+        if esc_index not in self.indices or esc_index in self.latched:
+            return
+        if abs(command) >= self.min_command and rpm == 0:
+            self.since.setdefault(esc_index, now)
+        else:
+            self.since.pop(esc_index, None)
+
+    def stalled(self, now: float) -> set[int]:
+        for i, t in list(self.since.items()):
+            if now - t > self.timeout:
+                self.latched.add(i)
+                del self.since[i]
+        return set(self.latched)
+
+    def reset(self) -> None:
+        self.since.clear()
+        self.latched.clear()
+
+
+class FreezeTracker:
+    """An input whose value has not changed at all (bit for bit) for longer than its freeze timeout
+    is frozen: the stream keeps coming, but its source stopped updating (a hung sensor driver
+    repeating its last sample). Only inputs given a timeout are tracked; a real sensor's noise or a
+    moving vehicle changes every sample, a quantised sensor at rest may not: set the timeout above
+    what the sensor can legitimately repeat."""
+
+    def __init__(self, timeouts: Mapping[str, float]):
+        for name, t in timeouts.items():
+            if not (t > 0 and math.isfinite(t)):
+                raise ValueError(f"freeze timeout of {name!r}: expected a finite number > 0, got {t!r}")
+        self.timeouts = dict(timeouts)
+        self.value: dict[str, float] = {}
+        self.changed: dict[str, float] = {}
+
+    def update(self, name: str, value: float, now: float) -> None:
+        if name not in self.timeouts:
+            return
+        if name not in self.value or self.value[name] != value:
+            self.value[name] = value
+            self.changed[name] = now
+
+    def reset(self) -> None:
+        self.value.clear()
+        self.changed.clear()
+
+    def restart(self, now: float) -> None:
+        """Every tracked input counts as changed now (the gateway calls it when armed: a value that
+        could not change while the vehicle was held, disarmed, gets its freeze timeout of grace)."""
+        for name in self.changed:
+            self.changed[name] = now
+
+    def problems(self, now: float) -> list[str]:
+        return [f"frozen input {name}: unchanged ({self.value[name]!r}) for {now - t:.3f} s, "
+                f"freeze timeout {self.timeouts[name]:g} s"
+                for name, t in self.changed.items() if now - t > self.timeouts[name]]
+
+
 # --------------------------------------------------------------------------- arming
 class ArmDecision(str, enum.Enum):
     ARM = "arm"

@@ -38,7 +38,8 @@ def _input(fmu: str, source: str, timeout: float) -> dict:
 
 def gateway_config(sc, controller: str, bench, port: int, gains=None, fmu_dir: Path | None = None,
                    record_dir: Path | None = None, sensor_timeout: float = 0.3, esc_timeout: float = 0.2,
-                   status_hz: float = 20.0, slew_rate: float = 50.0) -> dict:
+                   status_hz: float = 20.0, slew_rate: float = 50.0, freeze_timeout: float = 0.5,
+                   stall_timeout: float = 0.3, stall_command: float = 0.15) -> dict:
     """The gateway TOML as a dict (see the module docstring)."""
     from uvms_fmu.cosim import fmu_paths, scenario_parameters
     from uvms_fmu.fmu.build import DEFAULT_OUT
@@ -64,7 +65,7 @@ def gateway_config(sc, controller: str, bench, port: int, gains=None, fmu_dir: P
                        "component_id": GATEWAY_COMPONENT_ID, "gcs_system_ids": [bench.gcs.system_id]}
     data["rates"] = {"loop_hz": loop_hz, "node_status_hz": 1.0, "status_hz": status_hz}
     data["safety"] = {"max_command": 1.0, "slew_rate": slew_rate, "esc_timeout": esc_timeout,
-                      "failsafe_action": "zero"}
+                      "failsafe_action": "zero", "stall_timeout": stall_timeout, "stall_command": stall_command}
     data["outputs"] = [{"fmu": f"esc[{k + 1}]", "esc_index": k, "reverse": bool(rev), "scale": 1.0}
                        for k, rev in enumerate(bench.esc.reverse)]
     ins = [_input(f"eta[{i + 1}]", f"LOCAL_POSITION_NED.{a}", sensor_timeout) for i, a in enumerate("xyz")]
@@ -74,6 +75,9 @@ def gateway_config(sc, controller: str, bench, port: int, gains=None, fmu_dir: P
             for i, a in enumerate(("rollspeed", "pitchspeed", "yawspeed"))]
     ins += [_input(f"q[{j + 1}]", f"JOINT_STATE.position[{j}]", sensor_timeout) for j in range(m)]
     ins += [_input(f"qdot[{j + 1}]", f"JOINT_STATE.velocity[{j}]", sensor_timeout) for j in range(m)]
+    for i in ins:  # the pose streams are checked for freezing (the bench moves, with or without noise)
+        if i["fmu"].startswith("eta["):
+            i["freeze_timeout"] = freeze_timeout
     data["inputs"] = ins
     data["joint_command"] = {"outputs": [f"tau_q[{j + 1}]" for j in range(m)],
                              "target_system": bench.arm.system_id, "target_component": bench.arm.component_id}

@@ -93,3 +93,134 @@ def test_a_failed_fmu_is_reloaded_at_disarm_and_can_be_armed_again(tmp_path, fmu
         assert rig.gw.state is State.ARMED and rig.gw.stats["fmu_steps"] > 2
     finally:
         rig.close()
+
+
+# --------------------------------------------------------------------------- stalls and frozen streams
+def test_stall_detector_logic():
+    from gateway.safety import StallDetector
+
+    d = StallDetector([0, 1, 2], timeout=0.5, min_command=0.15)
+    d.update(1, 0, 0.3, 0.0)
+    d.update(2, 0, 0.1, 0.0)  # below min_command: a motor at rest is no stall
+    d.update(0, 800, 0.3, 0.0)  # turning
+    assert d.stalled(0.4) == set()
+    d.update(1, 0, 0.3, 0.45)
+    assert d.stalled(0.51) == {1}
+    d.update(1, 900, 0.3, 0.6)  # latched: it is commanded 0 from now on, so it cannot show it turns
+    assert d.stalled(0.7) == {1}
+    d.update(0, 0, -0.4, 1.0)
+    d.update(0, 500, -0.4, 1.2)  # turning again before the timeout: not a stall
+    assert d.stalled(2.0) == {1}
+    d.reset()
+    assert d.stalled(3.0) == set()
+    with pytest.raises(ValueError, match="timeout"):
+        StallDetector([0], 0.0, 0.1)
+
+
+def test_freeze_tracker_logic():
+    from gateway.safety import FreezeTracker
+
+    f = FreezeTracker({"eta[4]": 0.2})
+    for k in range(5):
+        f.update("eta[4]", 0.01 * k, 0.1 * k)
+        f.update("eta[3]", 1.0, 0.1 * k)  # not tracked
+    assert f.problems(0.45) == []
+    for k in range(5, 9):
+        f.update("eta[4]", 0.04, 0.1 * k)  # the value of k = 4, repeated
+    p = f.problems(0.8)
+    assert len(p) == 1 and p[0].startswith("frozen input eta[4]: unchanged (0.04)")
+    f.update("eta[4]", 0.05, 0.9)
+    assert f.problems(0.95) == []
+
+
+def _config_with(tmp_path, fmu, old, new):
+    text = write_config(tmp_path, fmu).read_text()
+    assert old in text, old
+    p = tmp_path / f"cfg_{abs(hash(new)) % 10**8}.toml"
+    p.write_text(text.replace(old, new, 1))
+    return p
+
+
+def test_a_stalled_motor_is_failed_and_reallocated(tmp_path, fmu, dialect):
+    """esc.Status keeps coming from one ESC (the most loaded one) but reports rpm 0 from t = 0.3 s:
+    after stall_timeout its thruster is failed, commanded 0, and thruster_enabled tells the FMU to
+    re-allocate; the gateway stays armed. (The rig has no plant: the commands drift slowly.)"""
+    import can
+
+    from gateway import dronecan as dc
+    from gateway_rig import ESC_NODE
+
+    cfg = _config_with(tmp_path, fmu, "esc_timeout = 0.3", "esc_timeout = 0.3\nstall_timeout = 0.2\nstall_command = 0.05")
+    rig = Rig(cfg, dialect)
+    tid, victim = [0], []
+
+    def status():
+        for i in range(8):
+            rpm = 0 if (victim and i == victim[0] and rig.now >= 0.3) else 1500
+            s = dc.EscStatus(0, 16.0, 1.0, 300.0, rpm, 10, i)
+            for can_id, data in dc.encode_esc_status(s, source_node_id=ESC_NODE, transfer_id=tid[0]):
+                rig.esc_bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=True))
+            tid[0] = dc.next_transfer_id(tid[0])
+
+    rig.esc_status = status
+    try:
+        rig.gw.configure()
+        for _ in range(3):
+            rig.cycle()
+        rig.command(True)
+        for _ in range(10):
+            rig.cycle()
+        assert rig.gw.state is State.ARMED and not rig.gw.failed_escs
+        victim.append(max(range(8), key=lambda i: abs(rig.gw.commands[i])))
+        assert abs(rig.gw.commands[victim[0]]) > 0.15
+        while rig.now < 0.3 + 0.2 - 2 * rig.dt:
+            rig.cycle()
+        assert not rig.gw.failed_escs  # not before stall_timeout
+        while rig.now < 0.3 + 0.2 + 0.05 + 2 * rig.dt:  # telemetry every 50 ms
+            rig.cycle()
+        assert rig.gw.failed_escs == {victim[0]}
+        for _ in range(10):  # its command slews to 0 (safety.slew_rate)
+            rig.cycle()
+        assert rig.gw.failed_escs == {victim[0]}  # latched: commanded 0, it cannot show it turns
+        assert rig.gw.commands[victim[0]] == 0.0 and rig.gw.state is State.ARMED
+        thruster = next(o.thruster for o in rig.config.outputs if o.esc_index == victim[0])
+        assert rig.gw.fmu.get([f"thruster_enabled[{thruster}]"])[0] == 0
+    finally:
+        rig.close()
+
+
+def test_a_frozen_stream_puts_the_gateway_in_failsafe(tmp_path, fmu, dialect):
+    """From t = 0.5 s the ATTITUDE stream keeps coming (time stamps count on) with the values of its
+    last sample; the other streams stay live. The heading (it moves in the rig) is checked for
+    freezing: failsafe, zero thrust, the reason named, within freeze_timeout + a cycle."""
+    from gateway_rig import sensor_messages
+
+    cfg = _config_with(tmp_path, fmu, 'source = "ATTITUDE.yaw"', 'source = "ATTITUDE.yaw"\nfreeze_timeout = 0.15')
+    rig = Rig(cfg, dialect)
+    frozen = []
+
+    def sensors():
+        for m in sensor_messages(dialect, rig.now):
+            if m.get_type() == "ATTITUDE" and rig.now >= 0.5:
+                if not frozen:
+                    frozen.append((m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed))
+                m = dialect.MAVLink_attitude_message(int(rig.now * 1000), *frozen[0])
+            rig.gcs.mav.send(m)
+
+    rig.sensors = sensors
+    try:
+        rig.gw.configure()
+        for _ in range(3):
+            rig.cycle()
+        rig.command(True)
+        while rig.now < 0.5:
+            rig.cycle()
+        assert rig.gw.state is State.ARMED
+        t_freeze = rig.now
+        while rig.now < 1.2 and rig.gw.state is not State.FAILSAFE:
+            rig.cycle()
+        assert rig.gw.state is State.FAILSAFE and all(c == 0.0 for c in rig.gw.commands)
+        assert [r for r in rig.gw.reasons if r.startswith("frozen input eta[6]")], rig.gw.reasons
+        assert rig.now - t_freeze <= 0.15 + 2 * rig.dt + 1e-9
+    finally:
+        rig.close()

@@ -131,6 +131,7 @@ def test_exp2_report_and_recordings(exp2):
 
 # --------------------------------------------------------------------------- faults
 ESC_TIMEOUT = 0.2  # the generated gateway configuration's safety.esc_timeout (hil/gwconfig.py)
+STALL_TIMEOUT, FREEZE_TIMEOUT = 0.3, 0.5  # hil/gwconfig.py defaults
 SENSOR_TIMEOUT = 0.3  # its sensor freshness timeout
 STATUS_PERIOD = 0.05  # its UVMS_CONTROLLER_STATUS / HEARTBEAT period (status_hz = 20)
 CYCLE = 0.01  # the gateway's loop period (100 Hz) and the plant's step
@@ -178,6 +179,44 @@ def test_stale_sensor_puts_the_gateway_in_failsafe_within_its_timeout(tmp_path, 
     assert not np.any(_motors(p)[p["t"] > zero["t"]])  # and they stay zero (re-arm is refused)
     log = (out / "gateway-1.log").read_text()
     assert "stale input eta[4]" in log and "stale input nu[6]" in log
+
+
+def test_stalled_motor_is_detected_reallocated_and_station_held(tmp_path, fmu_dir):
+    """ESC 4 (thruster T5, vertical, holding trim at ~0.26) stops spinning at t = 5 s but keeps sending
+    esc.Status (rpm 0): the gateway marks that thruster failed within its stall timeout (0.3 s) plus a
+    status period, re-allocates over the other seven (stays armed), and the vehicle holds within 0.1 m."""
+    out = tmp_path / "stalled_esc"
+    res = run(STATION, out=out, duration=15.0, faults=[{"kind": "esc_stalled", "t": 5.0, "esc": 4}],
+              cosim=False, report=False, fmu_dir=fmu_dir)
+    ev = res["bench_events"]
+    start = _first(ev, "fault_start", kind="esc_stalled")
+    det = _first(ev, "gateway_failsafe_state", after=start["t"])
+    assert det is not None and det["thruster_failed"] == 1 << 4 and det["failsafe_state"] == 1  # DEGRADED
+    assert det["t"] - start["t"] <= STALL_TIMEOUT + STATUS_PERIOD + CYCLE + SLACK
+    assert _first(ev, "gateway_disarmed", after=start["t"]) is None
+    late = [c for ts, c in _raw_commands(out / "bench" / "can.log") if ts > det["wall"] + 0.2]
+    assert len(late) > 100 and all(c[4] == 0 for c in late)
+    p, _ = _plant(out)
+    err = _pos_err(p)
+    print(f"stalled ESC: detected after {det['t'] - start['t']:.3f} s, max position error {err.max():.4f} m")
+    assert err.max() < 0.1
+
+
+def test_frozen_sensor_stream_puts_the_gateway_in_failsafe(tmp_path, fmu_dir):
+    """The ATTITUDE stream keeps coming from t = 4 s but with the values of that instant: every ESC
+    command is zero within the freeze timeout (0.5 s) plus a cycle, and the gateway says why."""
+    out = tmp_path / "frozen"
+    res = run(STATION, out=out, duration=7.0, faults=[{"kind": "sensor_freeze", "t": 4.0, "stream": "ATTITUDE"}],
+              cosim=False, report=False, fmu_dir=fmu_dir)
+    ev = res["bench_events"]
+    start = _first(ev, "fault_start", kind="sensor_freeze")
+    zero = _first(ev, "motors_zero", after=start["t"])
+    assert zero is not None
+    delay = zero["t"] - start["t"]
+    print(f"frozen ATTITUDE: all ESC commands zero {delay:.3f} s after the stream froze")
+    assert delay <= FREEZE_TIMEOUT + CYCLE + CYCLE + SLACK
+    log = (out / "gateway-1.log").read_text()
+    assert "frozen input eta[4]" in log or "frozen input eta[6]" in log
 
 
 def test_killed_gateway_stops_every_thruster_and_a_restart_resumes_control(tmp_path, fmu_dir):
