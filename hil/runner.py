@@ -16,7 +16,7 @@ made absolute) and starts ``python -m hil.runner --inside out`` in a new private
    namespace's udp_multicast bus and MAVLink UDP on 127.0.0.1;
 3. the runner follows the bench's events on its stdout; each ``gateway_kill`` fault SIGKILLs the
    gateway at its bench time and starts a new one ``restart_after`` later;
-4. when the bench has run the scenario's duration, the gateway gets SIGINT (it shuts down: zero
+4. when the bench has run the scenario's duration, the gateway gets SIGTERM (it shuts down: zero
    thrust, recording closed); the runner's own events go to ``out/runner.jsonl``;
 5. the bench's ``plant.csv`` becomes a RunResult (``out/hil.csv``: :func:`hil_result`), the
    co-simulation of the same scenario and controller runs on the FMUs (``out/cosim.csv``), and
@@ -243,7 +243,7 @@ def run_inside(out: Path) -> int:
                 bench.p.kill()
         g = gateways[-1]
         if g.p.poll() is None:
-            g.p.send_signal(signal.SIGINT)
+            g.p.send_signal(signal.SIGTERM)  # not SIGINT: a shell starting us in the background ignores it
             try:
                 g.p.wait(timeout=10)
             except subprocess.TimeoutExpired:
