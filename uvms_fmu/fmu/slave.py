@@ -137,16 +137,22 @@ class Slave:
                 f.setBoolean(vrs, [bool(v) for v in vals])
 
     def get(self, names: list[str]) -> list:
-        out = []
+        """The values of names, in that order: one get call per variable type (not one per name)."""
+        kinds = [self._kind(n) for n in names]
+        vrs = [self.vr(n) for n in names]
+        out: list = [None] * len(names)
         f = self.fmu
-        for name in names:
-            kind, vr = self._kind(name), [self.vr(name)]
+        for kind in dict.fromkeys(kinds):
+            idx = [i for i, k in enumerate(kinds) if k == kind]
+            vr = [vrs[i] for i in idx]
             if kind == "Real":
-                out += (f.getReal if self.version == 2 else f.getFloat64)(vr)
+                vals = (f.getReal if self.version == 2 else f.getFloat64)(vr)
             elif kind == "Integer":
-                out += (f.getInteger if self.version == 2 else f.getInt32)(vr)
+                vals = (f.getInteger if self.version == 2 else f.getInt32)(vr)
             else:
-                out += [bool(x) for x in f.getBoolean(vr)]
+                vals = [bool(x) for x in f.getBoolean(vr)]
+            for i, v in zip(idx, vals):
+                out[i] = v
         return out
 
     def __getitem__(self, name: str):
