@@ -216,7 +216,7 @@ class BenchTap:
 
 # --------------------------------------------------------------------------- one run
 def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool, esc_hz: float,
-             fifo: bool = False) -> dict:
+             fifo: bool = False, joint_hz: float | None = None) -> dict:
     import socket
 
     from gateway import busio
@@ -233,6 +233,8 @@ def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool
     d = tomllib.loads((ROOT / "gateway" / "example.toml").read_text())
     d["fmu"]["path"] = str(fmu)
     d["rates"]["loop_hz"] = rate
+    if joint_hz is not None and joint_hz < rate:
+        d["joint_command"]["rate_hz"] = joint_hz
     d["safety"]["esc_timeout"] = 0.5
     d["mavlink"]["connections"] = [f"udpin:127.0.0.1:{port}"]
     if can_mode == "udp_multicast":
@@ -319,6 +321,8 @@ def main(argv=None) -> int:
     ap.add_argument("--record", action="store_true", help="also run 1 kHz with recording on")
     ap.add_argument("--can", choices=("udp_multicast", "virtual"), default="udp_multicast")
     ap.add_argument("--esc-hz", type=float, default=50.0, help="esc.Status rate per ESC (sender)")
+    ap.add_argument("--joint-hz", type=float, default=None,
+                    help="joint_command.rate_hz (default: JOINT_COMMAND every cycle, as example.toml)")
     ap.add_argument("--fmus", type=Path, default=ROOT / "build" / "fmus")
     ap.add_argument("--sched", choices=("default", "fifo"), default="default",
                     help="fifo: run the gateway (priority 50) and the sender (40) under SCHED_FIFO, as a "
@@ -343,7 +347,9 @@ def main(argv=None) -> int:
           f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min) before the run")
     print(f"CAN: {args.can}{' in a private network namespace' if args.can == 'udp_multicast' else ''}; "
           f"MAVLink: pymavlink over loopback UDP; sender process at the loop rate, esc.Status "
-          f"{args.esc_hz:g} Hz x 8 ESCs; {args.seconds:g} s measured per row after 1 s of warm-up; "
+          f"{args.esc_hz:g} Hz x 8 ESCs; JOINT_COMMAND "
+          f"{'every cycle' if args.joint_hz is None else f'at most {args.joint_hz:g} Hz'}; "
+          f"{args.seconds:g} s measured per row after 1 s of warm-up; "
           f"scheduling: {'SCHED_FIFO (gateway 50, sender 40)' if args.sched == 'fifo' else 'default (SCHED_OTHER, nice 0)'}\n")
     runs = [(float(r), False) for r in args.rates.split(",")]
     if args.record:
@@ -351,7 +357,7 @@ def main(argv=None) -> int:
     fifo = args.sched == "fifo"
     if fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
-    results = [run_rate(r, args.seconds, args.can, fmu, rec, args.esc_hz, fifo) for r, rec in runs]
+    results = [run_rate(r, args.seconds, args.can, fmu, rec, args.esc_hz, fifo, args.joint_hz) for r, rec in runs]
     hdr = (f"{'rate':>10s} {'achieved':>9s} {'armed':>6s} {'overruns':>8s} {'CPU':>5s} | "
            f"{'jitter p50/p99/max us':>22s} | {'loop p50/p99/max us':>20s} | "
            f"{'latency gw p50/p99/max us':>26s} | {'end-to-end p50/p99/max us':>26s}")

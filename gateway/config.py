@@ -120,6 +120,7 @@ class JointCommandConfig:
     outputs: tuple[str, ...]  # FMU outputs, JOINT_COMMAND.value[0..]
     target_system: int
     target_component: int
+    rate_hz: float | None = None  # None: every cycle; else at most this often (zeros sent at once)
 
 
 @dataclass(frozen=True)
@@ -441,14 +442,15 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
     jc = None
     if "joint_command" in data:
         j = r.table(data, "joint_command")
-        r.unknown(j, ("outputs", "target_system", "target_component"), "joint_command.")
+        r.unknown(j, ("outputs", "target_system", "target_component", "rate_hz"), "joint_command.")
         jo = j.get("outputs")
         if not (isinstance(jo, list) and 1 <= len(jo) <= 8 and all(isinstance(x, str) and _FMU_IN_RE.match(x)
                                                                   for x in jo)) or len(set(jo)) != len(jo):
             raise r.err("joint_command.outputs", "a list of 1..8 distinct FMU output names such as 'tau_q[1]'",
                         jo if "outputs" in j else "nothing (missing)")
         jc = JointCommandConfig(tuple(jo), r.get(j, "target_system", "joint_command.", "int", lo=1, hi=255),
-                                r.get(j, "target_component", "joint_command.", "int", 0, lo=0, hi=255))
+                                r.get(j, "target_component", "joint_command.", "int", 0, lo=0, hi=255),
+                                r.get(j, "rate_hz", "joint_command.", "float", None, lo=0, lo_open=True))
 
     # [attitude_target]
     at = None

@@ -608,6 +608,12 @@ class Gateway:
         jc = self.config.joint_command
         if jc is None or not self.mavlinks:
             return
+        if jc.rate_hz is not None:  # at its own rate, except that zeros go out at once
+            last, last_zero = getattr(self, "_jc_last", (-math.inf, None))
+            zero = mode is Output.ZERO
+            if not (zero and last_zero is False) and now - last < 1.0 / jc.rate_hz - 1e-9:
+                return
+            self._jc_last = (now, zero)
         if mode is Output.ZERO:
             values = [0.0] * len(jc.outputs)
         else:

@@ -6,6 +6,7 @@ and an FMU that did fail is loaded afresh at the next disarm, so the vehicle can
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 
@@ -222,5 +223,41 @@ def test_a_frozen_stream_puts_the_gateway_in_failsafe(tmp_path, fmu, dialect):
         assert rig.gw.state is State.FAILSAFE and all(c == 0.0 for c in rig.gw.commands)
         assert [r for r in rig.gw.reasons if r.startswith("frozen input eta[6]")], rig.gw.reasons
         assert rig.now - t_freeze <= 0.15 + 2 * rig.dt + 1e-9
+    finally:
+        rig.close()
+
+
+def test_joint_command_at_its_own_rate_and_zeros_at_once(tmp_path, fmu, dialect):
+    """joint_command.rate_hz = 20 on a 100 Hz loop: one JOINT_COMMAND every 5 cycles while armed;
+    the zeros of a disarm go out in the cycle of the disarm, not at the next tick."""
+    cfg = _config_with(tmp_path, fmu, "target_component = 0        # 0: every component of target_system",
+                       "target_component = 0\nrate_hz = 20.0")
+    rig = Rig(cfg, dialect)
+
+    def joint_commands():
+        out = []
+        while (m := rig.gcs.recv_match(type="JOINT_COMMAND", blocking=False)) is not None:
+            out.append(m)
+        return out
+
+    try:
+        rig.gw.configure()
+        for _ in range(3):
+            rig.cycle()
+        rig.command(True)
+        rig.cycle()
+        joint_commands()
+        for _ in range(50):
+            rig.cycle()
+        time.sleep(0.02)
+        got = joint_commands()
+        assert rig.gw.state is State.ARMED and 9 <= len(got) <= 11
+        assert any(any(v != 0.0 for v in m.value[:4]) for m in got)
+        rig.cycle()
+        rig.command(False)
+        rig.cycle()
+        time.sleep(0.02)
+        last = joint_commands()
+        assert last and all(v == 0.0 for v in last[-1].value[:4])
     finally:
         rig.close()
