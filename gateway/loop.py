@@ -76,6 +76,7 @@ class Gateway:
         self.fmu = FmuHost(config)
         self.reassembler = dc.Reassembler()
         self.freshness = FreshnessTracker({i.fmu: i.timeout for i in config.inputs})
+        self._jc_last: tuple[float, bool | None] = (-math.inf, None)  # last JOINT_COMMAND: time, zeros?
         self.freeze = FreezeTracker({i.fmu: i.freeze_timeout for i in config.inputs if i.freeze_timeout})
         sc = config.safety
         self.stall = StallDetector([o.esc_index for o in config.outputs], sc.stall_timeout,
@@ -609,7 +610,7 @@ class Gateway:
         if jc is None or not self.mavlinks:
             return
         if jc.rate_hz is not None:  # at its own rate, except that zeros go out at once
-            last, last_zero = getattr(self, "_jc_last", (-math.inf, None))
+            last, last_zero = self._jc_last
             zero = mode is Output.ZERO
             if not (zero and last_zero is False) and now - last < 1.0 / jc.rate_hz - 1e-9:
                 return

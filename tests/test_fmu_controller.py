@@ -257,7 +257,7 @@ def test_nan_input_and_bad_steps_return_error_with_a_message(fmus, version):
         s.set({"eta[4]": math.nan})
         with pytest.raises(FMICallException):
             s.step(0.008, 0.008)
-        assert "input 'eta[4]' = nan: expected a finite number" in s.errors()[-1]
+        assert "DoStep at t = 0.0080000000000000002: input 'eta[4]' = nan: expected a finite number" in s.errors()[-1]
         s.set_state(state)  # back from the error state to the saved one
         s.set({"qdot[2]": math.inf})
         with pytest.raises(FMICallException):
@@ -266,7 +266,7 @@ def test_nan_input_and_bad_steps_return_error_with_a_message(fmus, version):
         s.set_state(state)
         with pytest.raises(FMICallException):
             s.step(0.008, -0.01)
-        assert "communicationStepSize = -0.01" in s.errors()[-1]
+        assert "DoStep at t = 0.0080000000000000002: communicationStepSize = -0.01" in s.errors()[-1]
         s.set_state(state)
         s.step(0.008, 0.008)  # still usable
         s.free_state(state)

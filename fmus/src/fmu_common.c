@@ -197,17 +197,23 @@ static FmuStatus check_parameters(FmuInstance *inst)
     return FMU_OK;
 }
 
-/* every Real input (or output) finite; where(): the context of the message, formatted on failure only */
-static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const char *where)
+/* every Real input (or output) finite. The message's context is `where`, or "DoStep at t = <t>"
+ * when where is NULL, formatted on failure only (doStep is a hot path). */
+static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const char *where, double t)
 {
     const unsigned *vrs = causality == FMU_INPUT ? fmu_real_inputs : fmu_real_outputs;
     unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
     for (unsigned i = 0; i < n; i++) {
-        const FmuVar *v = &fmu_vars[vrs[i]];
         double x = *real_at(&inst->s.d, vrs[i]);
-        if (!isfinite(x))
+        if (!isfinite(x)) {
+            char buf[96];
+            if (!where) {
+                snprintf(buf, sizeof buf, "DoStep at t = %.17g", t);
+                where = buf;
+            }
             return fail(inst, "%s: %s '%s' = %g: expected a finite number", where,
-                        causality_names[causality], v->name, x);
+                        causality_names[causality], fmu_vars[vrs[i]].name, x);
+        }
     }
     return FMU_OK;
 }
@@ -215,14 +221,14 @@ static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const c
 FmuStatus fmu_exit_initialization(FmuInstance *inst)
 {
     FmuStatus st = check_parameters(inst);
-    if (st == FMU_OK) st = check_finite(inst, FMU_INPUT, "ExitInitializationMode");
+    if (st == FMU_OK) st = check_finite(inst, FMU_INPUT, "ExitInitializationMode", 0.0);
     if (st == FMU_OK) {
         inst->msg[0] = '\0';
         memset(&inst->s.core, 0, sizeof inst->s.core);
         st = report(inst, model_initialize(&inst->s.d, &inst->s.core, inst->msg, sizeof inst->msg),
                     "ExitInitializationMode", inst->msg);
     }
-    if (st < FMU_ERROR) st = fmu_worst(st, check_finite(inst, FMU_OUTPUT, "ExitInitializationMode"));
+    if (st < FMU_ERROR) st = fmu_worst(st, check_finite(inst, FMU_OUTPUT, "ExitInitializationMode", 0.0));
     if (st >= FMU_ERROR) {
         inst->s.state = FMU_ST_ERROR;
         return st;
@@ -232,15 +238,6 @@ FmuStatus fmu_exit_initialization(FmuInstance *inst)
     fmu_log(inst, FMU_OK, FMU_LOG_EVENTS, "ExitInitializationMode: initialised at t = %g",
             inst->s.d.time);
     return st;
-}
-
-static int all_finite(FmuInstance *inst, FmuCausality causality)
-{
-    const unsigned *vrs = causality == FMU_INPUT ? fmu_real_inputs : fmu_real_outputs;
-    unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
-    double acc = 0.0;
-    for (unsigned i = 0; i < n; i++) acc += 0.0 * *real_at(&inst->s.d, vrs[i]); /* NaN if any is NaN or inf */
-    return acc == 0.0;
 }
 
 static const char *step_where(char *buf, size_t len, double t)
@@ -257,9 +254,9 @@ FmuStatus fmu_do_step(FmuInstance *inst, double t, double dt)
     if (!isfinite(t))
         st = fail(inst, "DoStep: currentCommunicationPoint = %g: expected a finite number", t);
     else if (!(dt > 0) || !isfinite(dt))
-        st = fail(inst, "%s: communicationStepSize = %g: expected a finite number > 0", where, dt);
-    if (st == FMU_OK && !all_finite(inst, FMU_INPUT))
-        st = check_finite(inst, FMU_INPUT, step_where(where, sizeof where, t));
+        st = fail(inst, "%s: communicationStepSize = %g: expected a finite number > 0",
+                  step_where(where, sizeof where, t), dt);
+    if (st == FMU_OK) st = check_finite(inst, FMU_INPUT, NULL, t);
     if (st == FMU_OK) {
         inst->msg[0] = '\0';
         inst->s.d.time = t;
@@ -267,8 +264,7 @@ FmuStatus fmu_do_step(FmuInstance *inst, double t, double dt)
         if (ms != FMU_OK || inst->msg[0])
             st = report(inst, ms, step_where(where, sizeof where, t), inst->msg);
     }
-    if (st < FMU_ERROR && !all_finite(inst, FMU_OUTPUT))
-        st = fmu_worst(st, check_finite(inst, FMU_OUTPUT, step_where(where, sizeof where, t)));
+    if (st < FMU_ERROR) st = fmu_worst(st, check_finite(inst, FMU_OUTPUT, NULL, t));
     if (st >= FMU_ERROR) {
         inst->s.state = FMU_ST_ERROR;
         return st;

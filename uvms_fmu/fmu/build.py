@@ -25,6 +25,7 @@ import os
 import re
 import shutil
 import subprocess
+import threading
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -164,7 +165,8 @@ def _cached_compile(src: Path, include_dir: Path, cache: Path, cc: str, what: st
     obj = cache / f"{src.stem}-{h.hexdigest()[:20]}.o"
     if not obj.exists():
         cache.mkdir(parents=True, exist_ok=True)
-        tmp = obj.with_suffix(f".{os.getpid()}.tmp")
+        # unique per thread too: FMI 2 and FMI 3 may compile the same source (same hash) at once
+        tmp = obj.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
         _run([cc, *CFLAGS, "-I", str(include_dir), "-c", str(src), "-o", str(tmp)], what)
         os.replace(tmp, obj)
     return obj
