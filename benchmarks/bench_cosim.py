@@ -39,6 +39,7 @@ sys.path.insert(0, str(HERE.parents[0]))
 
 import numpy as np  # noqa: E402
 
+from uvms_fmu.fmu.slave import RawCalls  # noqa: E402
 from uvms_fmu.scenario import load_scenario  # noqa: E402
 
 GOAL_RTF = 100.0
@@ -164,7 +165,7 @@ def main(argv=None) -> int:
             plant.set_vector("tau_q", ctrl.vector("tau_q"))
             total = 0.0
             for m in ("UVMSController", "UVMSPlant", "UVMSPlanner"):
-                raw = cosim._Raw(slaves[m])
+                raw = RawCalls(slaves[m])
                 clock = [slaves[m].time]
                 if v == 2:
                     def fn(raw=raw, clock=clock):
@@ -228,7 +229,7 @@ def main(argv=None) -> int:
                     clock[0] += STEP
                     return f.getFloat64(out_vrs)
             res.append((f"FMU{v}Slave set + doStep + get (fmpy API)", bench(fmpy_step, batches=batches, batch_s=batch_s)))
-            raw = cosim._Raw(s)
+            raw = RawCalls(s)
             iv, ia, inn = raw.vrs([x for p in ("xi_d", "xidot_d", "xiddot_d", "eta", "nu", "q", "qdot") for x in s.names(p)])
             ov, oa, on = raw.vrs([x for p in ("esc", "tau_q") for x in s.names(p)])
             ibuf, obuf = np.array(inputs), np.zeros(on)

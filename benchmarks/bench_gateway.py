@@ -216,7 +216,7 @@ class BenchTap:
 
 # --------------------------------------------------------------------------- one run
 def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool, esc_hz: float,
-             fifo: bool = False, joint_hz: float | None = None) -> dict:
+             fifo: bool = False, joint_hz: float | None = None, profile: Path | None = None) -> dict:
     import socket
 
     from gateway import busio
@@ -268,9 +268,18 @@ def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool
         armed = gw.state is State.ARMED
         tap.measuring = True
         stats0 = dict(gw.stats)
+        prof = None
+        if profile is not None:
+            import cProfile
+
+            prof = cProfile.Profile()
+            prof.enable()
         w0, c0 = time.perf_counter(), time.process_time()
         gw.run(cycles=int(seconds * rate))
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+        if prof is not None:
+            prof.disable()
+            prof.dump_stats(str(profile))
         tap.measuring = False
         armed_at_end = gw.state is State.ARMED
     finally:
@@ -327,6 +336,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sched", choices=("default", "fifo"), default="default",
                     help="fifo: run the gateway (priority 50) and the sender (40) under SCHED_FIFO, as a "
                          "vehicle computer would run its gateway")
+    ap.add_argument("--profile", type=Path, default=None,
+                    help="write a cProfile of the first rate's measured run to this file (the timings are "
+                         "then the profiler's, not the gateway's)")
     args = ap.parse_args(argv)
     if args.can == "udp_multicast" and not _netns_ready():
         if shutil.which("unshare") and subprocess.run(["unshare", "--net", "true"]).returncode == 0:
@@ -357,7 +369,8 @@ def main(argv=None) -> int:
     fifo = args.sched == "fifo"
     if fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
-    results = [run_rate(r, args.seconds, args.can, fmu, rec, args.esc_hz, fifo, args.joint_hz) for r, rec in runs]
+    results = [run_rate(r, args.seconds, args.can, fmu, rec, args.esc_hz, fifo, args.joint_hz,
+                        args.profile if i == 0 else None) for i, (r, rec) in enumerate(runs)]
     hdr = (f"{'rate':>10s} {'achieved':>9s} {'armed':>6s} {'overruns':>8s} {'CPU':>5s} | "
            f"{'jitter p50/p99/max us':>22s} | {'loop p50/p99/max us':>20s} | "
            f"{'latency gw p50/p99/max us':>26s} | {'end-to-end p50/p99/max us':>26s}")

@@ -35,6 +35,8 @@ class FmuHost:
         self.setpoint_names: dict[str, list[str]] = {}  # xi_d / xidot_d / xiddot_d -> FMU names
         self.thrusters: list[str] = []  # thruster_enabled[k] names of the FMU
         self._enabled: dict[str, bool] = {}
+        self._thruster_names: dict[int, str] = {}
+        self._steps: dict[tuple, object] = {}  # input names (in order) -> its RealStep
 
     # ----------------------------------------------------------------------------- life cycle
     def load(self) -> None:
@@ -61,8 +63,10 @@ class FmuHost:
             raise
         self.slave = slave
         self.time = 0.0
+        self._steps = {}
         self.thrusters = slave.names("thruster_enabled")
         self._enabled = {n: True for n in self.thrusters}
+        self._thruster_names = {k: f"thruster_enabled[{k}]" for k in range(1, len(self.thrusters) + 1)}
         self.setpoint_names = {p: slave.names(p) for p in ("xi_d", "xidot_d", "xiddot_d")}
 
     def setpoint(self) -> dict[str, list[float]]:
@@ -108,8 +112,9 @@ class FmuHost:
     def set_thrusters_enabled(self, enabled: Mapping[int, bool]) -> None:
         """thruster k (1-based) -> usable; only the changes are written to the FMU."""
         changes = {}
+        names = self._thruster_names
         for k, on in enabled.items():
-            name = f"thruster_enabled[{k}]"
+            name = names.get(k) or f"thruster_enabled[{k}]"
             if name in self._enabled and self._enabled[name] != bool(on):
                 changes[name] = bool(on)
         if changes:
@@ -123,18 +128,25 @@ class FmuHost:
         return self._enabled.get(f"thruster_enabled[{k}]", False)
 
     def step(self, inputs: Mapping[str, float], dt: float) -> dict[str, float]:
-        """Set inputs, doStep(time, dt), return the configured outputs by name."""
+        """Set inputs (Real), doStep(time, dt), return the configured outputs by name.
+
+        Three direct FMI calls per step (uvms_fmu.fmu.slave.RealStep: one set, the doStep, one get
+        on preallocated arrays), one RealStep per distinct list of input names."""
         s = self.slave
         if s is None:
             raise FmuError("FMU not loaded")
+        key = tuple(inputs)
+        io = self._steps.get(key)
         try:
-            if inputs:
-                s.set(dict(inputs))
-            s.step(self.time, dt)
-            values = s.get(self.output_names)
+            if io is None:
+                from uvms_fmu.fmu.slave import RealStep
+
+                io = self._steps[key] = RealStep(s, list(key), self.output_names)
+            values = io.step(list(inputs.values()), self.time, dt)
         except Exception as exc:
             raise FmuError(self._describe(s, f"doStep at t = {self.time:g} s failed", exc)) from exc
-        self.time = s.time
+        self.time = self.time + dt
+        s.time = self.time
         return dict(zip(self.output_names, values))
 
     def get(self, names: Iterable[str]) -> list:

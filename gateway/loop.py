@@ -92,7 +92,7 @@ class Gateway:
         self.failed_escs: set[int] = set()
         self.fmu_failed: str | None = None
         self.stats = {"cycles": 0, "can_frames": 0, "can_rejected": 0, "can_errors": 0,
-                      "esc_status": 0, "mav_messages": 0, "mav_errors": 0, "sensor_rejected": 0,
+                      "can_echo": 0, "esc_status": 0, "mav_messages": 0, "mav_errors": 0, "sensor_rejected": 0,
                       "arm_denied": 0, "overruns": 0, "fmu_steps": 0,
                       "goals": 0, "goal_denied": 0, "goal_rejected": 0,
                       "signing_rejected_commands": 0, "signing_rejected_goals": 0, "signing_rejected_other": 0}
@@ -120,6 +120,10 @@ class Gateway:
         for i in config.inputs:
             self._by_message.setdefault(i.message, []).append(i)
         self._stop = False
+        # frames sent in the last two cycles, to recognise them when the interface loops them back
+        self._thruster_escs = [(o.thruster, o.esc_index) for o in config.outputs]  # (k of esc[k], ESC index)
+        self._echo_old: set[tuple[int, bytes]] = set()
+        self._echo_new: set[tuple[int, bytes]] = set()
 
     # ----------------------------------------------------------------------------- lifecycle
     def configure(self) -> None:
@@ -344,8 +348,8 @@ class Gateway:
     def _step_fmu(self, dt: float) -> list[float]:
         targets = [0.0] * self.config.esc_count
         try:
-            self.fmu.set_thrusters_enabled({o.thruster: o.esc_index not in self.failed_escs
-                                            for o in self.config.outputs})
+            failed = self.failed_escs
+            self.fmu.set_thrusters_enabled({k: esc not in failed for k, esc in self._thruster_escs})
             inputs = {k: self.values[k] for k in self.freshness.timeouts}
             inputs.update(self._setpoint_inputs())
             out = self.fmu.step(inputs, dt)
@@ -372,6 +376,8 @@ class Gateway:
 
     # ----------------------------------------------------------------------------- CAN
     def _read_can(self, now: float) -> None:
+        old, new = self._echo_old, self._echo_new  # sent two cycles ago, sent last cycle
+        self._echo_old, self._echo_new = new, set()  # this cycle's frames go to a new set
         for _ in range(MAX_FRAMES_PER_CYCLE):
             try:
                 msg = self.bus.recv(timeout=0.0)
@@ -386,6 +392,14 @@ class Gateway:
             try:
                 if self._vesc is not None:
                     self._read_vesc(msg, now)
+                    continue
+                key = (msg.arbitration_id, bytes(msg.data))
+                if key in new or key in old:
+                    # a frame we sent in the last two cycles, looped back by the interface (python-can's
+                    # udp_multicast hands every sender its own frames): nothing to reassemble
+                    new.discard(key)
+                    old.discard(key)
+                    self.stats["can_echo"] += 1
                     continue
                 res = self.reassembler.feed(msg.arbitration_id, bytes(msg.data), now) \
                     if msg.is_extended_id and not msg.is_remote_frame and not msg.is_error_frame else None
@@ -409,6 +423,7 @@ class Gateway:
             try:
                 m = can.Message(arbitration_id=can_id, data=data, is_extended_id=True)
                 self.bus.send(m, timeout=0.0)
+                self._echo_new.add((can_id, bytes(data)))
                 if self.recorder is not None:
                     self.recorder.can_tx(m)
             except Exception as exc:
@@ -450,18 +465,13 @@ class Gateway:
     # ----------------------------------------------------------------------------- MAVLink
     def _read_mavlink(self, now: float) -> None:
         for conn in self.mavlinks or ():
-            for _ in range(MAX_MESSAGES_PER_CYCLE):
-                try:
-                    msg = conn.recv_msg()
-                except Exception as exc:
-                    self._error("mav_errors", f"MAVLink receive: {exc!r}")
-                    break
-                if msg is None:
-                    break
-                self.stats["mav_messages"] += 1
+            msgs, exc = gm.receive(conn, MAX_MESSAGES_PER_CYCLE)
+            if exc is not None:
+                self._error("mav_errors", f"MAVLink receive: {exc!r}")
+            self.stats["mav_messages"] += len(msgs)
+            for msg in msgs:
                 if self.recorder is not None:
                     self.recorder.mav_rx(conn, msg)
-
                 try:
                     self._handle(conn, msg, now)
                 except Exception as exc:

@@ -165,6 +165,7 @@ def attach(conn, dialect: ModuleType):
     mav = dialect.MAVLink(conn, srcSystem=conn.source_system, srcComponent=conn.source_component)
     mav.robust_parsing = True
     conn.mav = mav
+    conn.uvms_parser = FastParser(mav, dialect)
     conn.WIRE_PROTOCOL_VERSION = dialect.WIRE_PROTOCOL_VERSION
     conn.first_byte = False  # no auto-switch to mavutil's global dialect
     return conn
@@ -183,6 +184,136 @@ def connect(device: str, dialect: ModuleType, *, source_system: int, source_comp
     conn = mavutil.mavlink_connection(device, source_system=source_system,
                                       source_component=source_component, **kwargs)
     return attach(conn, dialect)
+
+
+class FastParser:
+    """pymavlink's MAVLink 2 decoding, in fewer steps, for the common case of a datagram that holds
+    whole, unsigned frames of known messages on a link without signing; every other byte goes to
+    the connection's own pymavlink parser, which then decides as always.
+
+    For such a frame, :meth:`parse` returns the message object pymavlink's ``MAVLink.decode``
+    builds from the same bytes (same class, fields, ``_msgbuf``, ``_payload``, ``_crc``, header; the
+    CRC checked with the message's crc_extra the same way), without the byte-wise buffer
+    management of ``parse_char`` (a third of the gateway's MAVLink receive time at 1 kHz). The
+    slow path is taken for: anything left in pymavlink's buffer, a signing key on the parser, a
+    parser callback, a signed frame or other incompat flags, an unknown message id, a wrong CRC,
+    a frame that does not end the datagram exactly, MAVLink 1, a stray byte."""
+
+    def __init__(self, mav, dialect: ModuleType):
+        self.mav = mav
+        self.dialect = dialect
+        self._types: dict[int, tuple] = {}
+        self._crc = getattr(dialect, "mcrf4xx", None)  # fastcrc's, as the dialect uses it
+        self.fast = 0  # messages decoded here
+        self.slow = 0  # datagrams (or their rests) handed to pymavlink's parser
+
+    def _type(self, msg_id: int):
+        t = self._types.get(msg_id)
+        if t is None:
+            cls = self.dialect.mavlink_map.get(msg_id)
+            if cls is None:
+                return None
+            lens, orders = cls.lengths, cls.orders
+            if sum(lens) == len(lens):
+                fields = None  # no arrays: t[orders[i]]
+            else:
+                fields = tuple((sum(lens[:o]), lens[o]) for o in orders)
+            t = (cls, cls.crc_extra, cls.unpacker, cls.unpacker.size, tuple(orders), fields)
+            self._types[msg_id] = t
+        return t
+
+    def usable(self) -> bool:
+        mav = self.mav
+        return (self._crc is not None and mav.signing.secret_key is None and mav.callback is None
+                and mav.buf_len() == 0)
+
+    def parse(self, data: bytes) -> list:
+        """Every message in one datagram (pymavlink's parse_buffer for what the fast path skips)."""
+        mav = self.mav
+        if not self.usable():
+            self.slow += 1
+            return mav.parse_buffer(data) or []
+        out = []
+        n, off = len(data), 0
+        crc16 = self._crc
+        header = self.dialect.MAVLink_header
+        while off < n:
+            end = off + 12 + data[off + 1] if off + 1 < n else n + 1
+            if data[off] != 0xFD or end > n or data[off + 2] != 0 or (end != n and data[end] != 0xFD):
+                break
+            msg_id = data[off + 7] | (data[off + 8] << 8) | (data[off + 9] << 16)
+            t = self._type(msg_id)
+            if t is None:
+                break
+            cls, crc_extra, unpacker, csize, orders, fields = t
+            crc = data[end - 2] | (data[end - 1] << 8)
+            if crc16(bytes((crc_extra,)), crc16(data[off + 1:end - 2], 0xFFFF)) != crc:
+                break
+            msgbuf = bytearray(data[off:end])
+            payload = bytes(msgbuf[10:-2])
+            if len(payload) < csize:
+                payload += bytes(csize - len(payload))
+            v = unpacker.unpack(payload[:csize])
+            if fields is None:
+                args = [v[o] for o in orders]
+            else:
+                args = [v[tip] if (L == 1 or isinstance(v[tip], bytes)) else list(v[tip:tip + L])
+                        for tip, L in fields]
+            for i, a in enumerate(args):
+                if isinstance(a, bytes):
+                    args[i] = a.rstrip(b"\x00")
+            m = cls(*args)
+            m._signed = False
+            m._msgbuf = msgbuf
+            m._payload = msgbuf[6:-2]
+            m._crc = crc
+            m._header = header(msg_id, 0, data[off + 3], data[off + 1], data[off + 4], data[off + 5],
+                               data[off + 6])
+            mav.total_bytes_received += end - off
+            mav.total_packets_received += 1
+            out.append(m)
+            off = end
+        self.fast += len(out)
+        if off < n:
+            self.slow += 1
+            out.extend(mav.parse_buffer(data[off:] if off else data) or [])
+        return out
+
+
+def receive(conn, limit: int) -> tuple[list, Exception | None]:
+    """(the messages that have arrived on a connection, without waiting (about ``limit`` at most),
+    the exception that stopped the reading or None): what was parsed before an error is returned.
+
+    On a UDP link (pymavlink's ``mavudp``) every waiting datagram is parsed whole, by
+    :class:`FastParser` (as pymavlink's ``parse_buffer`` would: CRC, signature, BAD_DATA), without
+    ``recv_msg``'s per-message bookkeeping (mavutil's post_message: per-system message tables, loss
+    counts, time stamps), which the gateway does not use. Other connections (TCP, serial, a replay)
+    use ``recv_msg()``."""
+    out: list = []
+    udp = _mavudp()
+    try:
+        if udp is not None and isinstance(conn, udp):
+            fast = getattr(conn, "uvms_parser", None)
+            parse = fast.parse if fast is not None else (lambda b: conn.mav.parse_buffer(b) or [])
+            while len(out) < limit:
+                data = conn.recv()
+                if not data:
+                    break
+                out.extend(parse(data))
+        else:
+            while len(out) < limit:
+                msg = conn.recv_msg()
+                if msg is None:
+                    break
+                out.append(msg)
+    except Exception as exc:  # the caller counts it; the messages before it are kept
+        return out, exc
+    return out, None
+
+
+def _mavudp():
+    mod = sys.modules.get("pymavlink.mavutil")  # imported by connect(); None: no UDP link exists
+    return getattr(mod, "mavudp", None)
 
 
 # --------------------------------------------------------------------------- signing

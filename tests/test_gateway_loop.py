@@ -188,7 +188,7 @@ def test_arm_only_from_the_ground_station_then_commands_flow(rig):
     # the ground station
     rig.command(rig.gcs, True)
     rig.cycle()
-    assert gw.state is State.ARMED and gw.lifecycle == ACTIVE
+    assert gw.state is State.ARMED and gw.lifecycle == ACTIVE, gw.errors
     assert rig.acks(rig.gcs)[-1] == 0
     first = rig.raw_commands[-1]
     step = gw.config.safety.slew_rate * DT

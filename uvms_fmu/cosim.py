@@ -44,7 +44,6 @@ What differs from the numpy reference, by design:
 
 from __future__ import annotations
 
-import ctypes as C
 import math
 import time
 from pathlib import Path
@@ -52,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UVMSError
+from .fmu.slave import RawCalls
 from .scenario import Scenario
 
 MODELS = ("UVMSPlanner", "UVMSController", "UVMSPlant")
@@ -202,40 +202,6 @@ def check_interface(md, table) -> None:
                             f"scenario's presets: rebuild the FMUs for these presets (`uvms build`)")
 
 
-class _Raw:
-    """Direct FMI calls for the loop: real get/set from / to raw addresses, doStep. Bypasses fmpy's
-    per-call list conversion (fmpy's FMU2Slave.setReal + doStep + getReal costs 6-7 us)."""
-
-    def __init__(self, slave):
-        f = slave.fmu
-        self.slave = slave
-        self.v = slave.version
-        self.c = f.component.value if hasattr(f.component, "value") else f.component
-        addr = lambda name: C.cast(getattr(f.dll, name), C.c_void_p).value  # noqa: E731
-        vp, sz, dbl = C.c_void_p, C.c_size_t, C.c_double
-        if self.v == 2:
-            self._get = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp)(addr("fmi2GetReal"))
-            self._set = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp)(addr("fmi2SetReal"))
-            self._step = C.CFUNCTYPE(C.c_int, vp, dbl, dbl, C.c_int)(addr("fmi2DoStep"))
-        else:
-            self._get = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp, sz)(addr("fmi3GetFloat64"))
-            self._set = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp, sz)(addr("fmi3SetFloat64"))
-            self._step = C.CFUNCTYPE(C.c_int, vp, dbl, dbl, C.c_bool, vp, vp, vp, vp)(addr("fmi3DoStep"))
-            self._flags = (C.c_bool * 3)()
-            self._last = C.c_double()
-            self._fp = [C.addressof(self._flags) + i * C.sizeof(C.c_bool) for i in range(3)]
-            self._lp = C.addressof(self._last)
-
-    def vrs(self, names: list[str]):
-        a = (C.c_uint32 * len(names))(*[self.slave.vr(n) for n in names])
-        return a, C.addressof(a), len(names)
-
-    def _check(self, rc: int, what: str) -> None:
-        if rc > 1:
-            msgs = "; ".join(self.slave.errors()) or "no message"
-            raise UVMSError(f"{self.slave.md.modelName}: {what} failed (status {rc}): {msgs}")
-
-
 def _layout(n: int, m: int, nt: int) -> tuple[dict, int]:
     """Offsets in a row: [ee_d | xi_d xidot_d xiddot_d | eta nu q qdot | eta_true nu_true q_true
     qdot_true ee tau_q_prev nudot qddot | esc tau_q thrust d_hat]. The controller's inputs
@@ -301,7 +267,7 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
                 s.initialize(values[mname])
             except Exception as exc:
                 raise UVMSError(f"{mname}: initialisation failed: {'; '.join(s.errors()) or exc}") from None
-        rp, rc, rq = _Raw(planner), _Raw(ctrl), _Raw(plant)
+        rp, rc, rq = RawCalls(planner), RawCalls(ctrl), RawCalls(plant)
         # one get / set per FMU and step, straight into the buffer row
         # (the vr arrays are kept in `vr_arrays`: the loop passes their addresses)
         vr_arrays = []
@@ -362,7 +328,7 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
             if r1 | r2 | r3 | r4 | r5:
                 for raw, r, what in ((rp, r1, "get"), (rq, r2, "get"), (rc, r3, "set"), (rc, r4, "doStep"),
                                      (rc, r5, "get")):
-                    raw._check(r, f"{what} at t = {t:g} s")
+                    raw.check(r, f"{what} at t = {t:g} s")
             if k == n_steps:
                 break
             if v2:
@@ -375,7 +341,7 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
                 r3 = pstep(pc, t, dt, True, *fp3)
             if r1 | r2 | r3:
                 for raw, r, what in ((rq, r1, "set"), (rq, r2, "doStep"), (rp, r3, "doStep")):
-                    raw._check(r, f"{what} at t = {t:g} s")
+                    raw.check(r, f"{what} at t = {t:g} s")
         t_post = time.perf_counter()
         failed_at_end = failed.copy()
     finally:

@@ -12,6 +12,7 @@ FMICallException. One unzipped copy per Slave unless `unzipdir` is shared.
 
 from __future__ import annotations
 
+import ctypes as C
 import re
 import shutil
 import tempfile
@@ -19,6 +20,8 @@ from ctypes import byref
 
 import numpy as np
 from fmpy import extract, read_model_description
+
+from ..errors import UVMSError
 
 STATUS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
@@ -216,3 +219,87 @@ class Slave:
             _SLAVES.pop(getattr(self, "_id", 0), None)
             if self._own_dir:
                 shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+class RawCalls:
+    """Direct FMI calls on a Slave's instance for hot loops: real get / set from / to raw addresses
+    and doStep, as C function pointers of the FMU's library. They bypass fmpy's per-call list
+    conversion and status wrapping (fmpy's FMU2Slave.setReal + doStep + getReal costs 6-7 us);
+    the caller checks the returned status (:meth:`check`)."""
+
+    def __init__(self, slave: Slave):
+        f = slave.fmu
+        self.slave = slave
+        self.v = slave.version
+        self.c = f.component.value if hasattr(f.component, "value") else f.component
+        addr = lambda name: C.cast(getattr(f.dll, name), C.c_void_p).value  # noqa: E731
+        vp, sz, dbl = C.c_void_p, C.c_size_t, C.c_double
+        if self.v == 2:
+            self._get = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp)(addr("fmi2GetReal"))
+            self._set = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp)(addr("fmi2SetReal"))
+            self._step = C.CFUNCTYPE(C.c_int, vp, dbl, dbl, C.c_int)(addr("fmi2DoStep"))
+        else:
+            self._get = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp, sz)(addr("fmi3GetFloat64"))
+            self._set = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp, sz)(addr("fmi3SetFloat64"))
+            self._step = C.CFUNCTYPE(C.c_int, vp, dbl, dbl, C.c_bool, vp, vp, vp, vp)(addr("fmi3DoStep"))
+            self._flags = (C.c_bool * 3)()
+            self._last = C.c_double()
+            self._fp = [C.addressof(self._flags) + i * C.sizeof(C.c_bool) for i in range(3)]
+            self._lp = C.addressof(self._last)
+
+    def vrs(self, names: list[str]):
+        """(the c_uint32 array of names' value references, its address, its length); keep the
+        array alive while its address is in use."""
+        a = (C.c_uint32 * len(names))(*[self.slave.vr(n) for n in names])
+        return a, C.addressof(a), len(names)
+
+    def check(self, rc: int, what: str) -> None:
+        """Raise UVMSError with the FMU's error messages when rc is Error or Fatal (> Warning)."""
+        if rc > 1:
+            msgs = "; ".join(self.slave.errors()) or "no message"
+            raise UVMSError(f"{self.slave.md.modelName}: {what} failed (status {rc}): {msgs}")
+
+
+class RealStep:
+    """set Reals -> doStep -> get Reals for fixed lists of names, in three direct FMI calls
+    (RawCalls) on preallocated arrays: the gateway's per-cycle step.
+
+        io = RealStep(slave, ["eta[1]", ...], ["esc[1]", ...])
+        out = io.step([0.1, ...], t, dt)   # list of the outputs' values, in order
+
+    Only Real (FMI 3: Float64) variables; a status above Warning raises UVMSError naming the call
+    and the time, with the FMU's messages."""
+
+    def __init__(self, slave: Slave, inputs: list[str], outputs: list[str]):
+        for n in (*inputs, *outputs):
+            if slave._kind(n) != "Real":
+                raise UVMSError(f"{slave.md.modelName}: RealStep: {n} is {slave.variables[n].type}, "
+                                f"expected a Real / Float64 variable")
+        self.raw = raw = RawCalls(slave)
+        self.inputs, self.outputs = list(inputs), list(outputs)
+        self._in_vr, self._in_vra, self._n_in = raw.vrs(self.inputs)
+        self._out_vr, self._out_vra, self._n_out = raw.vrs(self.outputs)
+        self._in = (C.c_double * max(1, self._n_in))()
+        self._out = (C.c_double * max(1, self._n_out))()
+        self._in_a, self._out_a = C.addressof(self._in), C.addressof(self._out)
+
+    def step(self, values, t: float, dt: float) -> list[float]:
+        r = self.raw
+        n_in, n_out = self._n_in, self._n_out
+        if n_in:
+            self._in[:n_in] = values
+        if r.v == 2:
+            rc1 = r._set(r.c, self._in_vra, n_in, self._in_a) if n_in else 0
+            rc2 = r._step(r.c, t, dt, 1) if rc1 <= 1 else 0
+            rc3 = r._get(r.c, self._out_vra, n_out, self._out_a) if rc1 <= 1 and rc2 <= 1 else 0
+        else:
+            rc1 = r._set(r.c, self._in_vra, n_in, self._in_a, n_in) if n_in else 0
+            rc2 = r._step(r.c, t, dt, True, *r._fp, r._lp) if rc1 <= 1 else 0
+            rc3 = r._get(r.c, self._out_vra, n_out, self._out_a, n_out) if rc1 <= 1 and rc2 <= 1 else 0
+        if rc1 > 1:
+            r.check(rc1, f"setting the inputs at t = {t:g} s")
+        if rc2 > 1:
+            r.check(rc2, f"doStep at t = {t:g} s")
+        if rc3 > 1:
+            r.check(rc3, f"getting the outputs at t = {t:g} s")
+        return self._out[:n_out]
