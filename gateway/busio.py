@@ -55,32 +55,33 @@ class ReopenConfig:
     factor: float = 2.0
 
 
-def parse_reopen(can_table: dict, source: str) -> ReopenConfig:
-    """``[can.reopen]`` (defaults when absent); errors name the field, expected and actual."""
-    t = can_table.get("reopen", {})
+def parse_reopen(parent: dict, source: str, name: str = "can") -> ReopenConfig:
+    """``[<name>.reopen]`` of the table ``parent`` ([can] or [mavlink]; defaults when absent);
+    errors name the field, expected and actual."""
+    t = parent.get("reopen", {})
     if not isinstance(t, dict):
-        raise ConfigError(source, "can.reopen", "a table", t)
+        raise ConfigError(source, f"{name}.reopen", "a table", t)
     known = ("enabled", "initial", "max", "factor")
     for k in t:
         if k not in known:
-            raise ConfigError(source, f"can.reopen.{k}", f"one of {list(known)}", f"unknown key {k!r}")
+            raise ConfigError(source, f"{name}.reopen.{k}", f"one of {list(known)}", f"unknown key {k!r}")
     d = ReopenConfig()
     enabled = t.get("enabled", d.enabled)
     if not isinstance(enabled, bool):
-        raise ConfigError(source, "can.reopen.enabled", "true or false", enabled)
+        raise ConfigError(source, f"{name}.reopen.enabled", "true or false", enabled)
 
     def num(key: str, default: float, lo: float, what: str) -> float:
         v = t.get(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < lo \
                 or (lo == 0 and v == 0):
-            raise ConfigError(source, f"can.reopen.{key}", what, v)
+            raise ConfigError(source, f"{name}.reopen.{key}", what, v)
         return float(v)
 
     initial = num("initial", d.initial, 0, "a finite number of seconds > 0")
     cap = num("max", d.max, 0, "a finite number of seconds > 0")
     factor = num("factor", d.factor, 1, "a finite number >= 1")
     if cap < initial:
-        raise ConfigError(source, "can.reopen.max", f"at least can.reopen.initial ({initial:g} s)", cap)
+        raise ConfigError(source, f"{name}.reopen.max", f"at least {name}.reopen.initial ({initial:g} s)", cap)
     return ReopenConfig(enabled, initial, cap, factor)
 
 
@@ -119,6 +120,12 @@ class ResilientBus(can.BusABC):
         self.channel_info = f"resilient({getattr(self.bus, 'channel_info', name)})"
 
     # ------------------------------------------------------------------ python-can interface
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """BusABC.recv without its second filtering loop: the wrapped bus's recv filters already
+        (our _recv_internal says so), so this is the same result one Python layer cheaper."""
+        msg, _ = self._recv_internal(timeout)
+        return msg
+
     def _recv_internal(self, timeout: float | None):
         bus = self._ensure()
         if bus is None:

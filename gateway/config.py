@@ -91,6 +91,7 @@ class MavlinkConfig:
     component_id: int
     gcs_system_ids: frozenset[int]
     signing: SigningConfig | None = None
+    reopen: ReopenConfig = ReopenConfig()  # [mavlink.reopen]: links the gateway opened itself
 
 
 @dataclass(frozen=True)
@@ -320,7 +321,7 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
 
     # [mavlink]
     m = r.table(data, "mavlink")
-    r.unknown(m, ("connections", "system_id", "component_id", "gcs_system_ids", "signing"), "mavlink.")
+    r.unknown(m, ("connections", "system_id", "component_id", "gcs_system_ids", "signing", "reopen"), "mavlink.")
     conns = m.get("connections")
     if not (isinstance(conns, list) and conns and all(isinstance(x, str) and x for x in conns)):
         raise r.err("mavlink.connections", "a non-empty list of connection strings "
@@ -338,7 +339,7 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
     if "signing" in m:
         sg = r.table(m, "signing", "mavlink.")
         signing = _signing(r, sg, resolve)
-    mav = MavlinkConfig(tuple(conns), sysid, compid, frozenset(gcs), signing)
+    mav = MavlinkConfig(tuple(conns), sysid, compid, frozenset(gcs), signing, parse_reopen(m, source, "mavlink"))
 
     # [rates]
     rt = r.table(data, "rates")

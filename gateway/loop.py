@@ -29,6 +29,7 @@ frames and messages are counted in ``stats`` and the last errors kept in ``error
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections import deque
@@ -48,6 +49,8 @@ from .safety import (GCS_LOST, ArmDecision, ArmingPolicy, CommandShaper, EscWatc
                      FreshnessTracker, Output, State, nan_outputs, output_mode, FreezeTracker, StallDetector)
 
 UNCONFIGURED, INACTIVE, ACTIVE, FINALIZED = "unconfigured", "inactive", "active", "finalized"
+log = logging.getLogger("uvms.gateway")
+
 MAX_FRAMES_PER_CYCLE = 2000
 MAX_MESSAGES_PER_CYCLE = 500
 _MAV_RESULT_ACCEPTED, _MAV_RESULT_TEMPORARILY_REJECTED = 0, 1
@@ -93,6 +96,7 @@ class Gateway:
         self.fmu_failed: str | None = None
         self.stats = {"cycles": 0, "can_frames": 0, "can_rejected": 0, "can_errors": 0,
                       "can_echo": 0, "esc_status": 0, "mav_messages": 0, "mav_errors": 0, "sensor_rejected": 0,
+                      "mav_outages": 0, "mav_reopens": 0, "mav_reopen_failures": 0,
                       "arm_denied": 0, "overruns": 0, "fmu_steps": 0,
                       "goals": 0, "goal_denied": 0, "goal_rejected": 0,
                       "signing_rejected_commands": 0, "signing_rejected_goals": 0, "signing_rejected_other": 0}
@@ -120,6 +124,9 @@ class Gateway:
         for i in config.inputs:
             self._by_message.setdefault(i.message, []).append(i)
         self._stop = False
+        # MAVLink links the gateway opened itself are reopened with backoff ([mavlink.reopen]):
+        # index -> (time of the next attempt, attempts so far) while the link is down
+        self._links_down: dict[int, tuple[float, int]] = {}
         # frames sent in the last two cycles, to recognise them when the interface loops them back
         self._thruster_escs = [(o.thruster, o.esc_index) for o in config.outputs]  # (k of esc[k], ESC index)
         self._echo_old: set[tuple[int, bytes]] = set()
@@ -464,10 +471,14 @@ class Gateway:
 
     # ----------------------------------------------------------------------------- MAVLink
     def _read_mavlink(self, now: float) -> None:
-        for conn in self.mavlinks or ():
+        for i, conn in enumerate(self.mavlinks or ()):
+            if i in self._links_down:
+                self._reopen_mavlink(i, now)
+                continue
             msgs, exc = gm.receive(conn, MAX_MESSAGES_PER_CYCLE)
             if exc is not None:
                 self._error("mav_errors", f"MAVLink receive: {exc!r}")
+                self._mavlink_down(i, exc, now)
             self.stats["mav_messages"] += len(msgs)
             for msg in msgs:
                 if self.recorder is not None:
@@ -476,6 +487,54 @@ class Gateway:
                     self._handle(conn, msg, now)
                 except Exception as exc:
                     self._error("mav_errors", f"MAVLink {msg.get_type()}: {exc!r}")
+
+    def _up_links(self):
+        """The MAVLink connections that are up (not closed, waiting for a reopen)."""
+        for i, conn in enumerate(self.mavlinks or ()):
+            if i not in self._links_down:
+                yield conn
+
+    def _mavlink_down(self, i: int, exc: BaseException, now: float) -> None:
+        """A link whose receive failed: when the gateway opened it (from mavlink.connections) and
+        [mavlink.reopen] is enabled, close it and reopen it with backoff; otherwise (a link handed
+        in by the caller) the error is only counted, as every failure of it will be."""
+        cfg = self.config.mavlink.reopen
+        if not self._own_mav or not cfg.enabled:
+            return
+        dev = self.config.mavlink.connections[i]
+        _close(self.mavlinks[i])
+        self.stats["mav_outages"] += 1
+        self._links_down[i] = (now + busio.backoff_delay(cfg, 0), 0)
+        msg = f"MAVLink {dev}: down ({exc!r}); reopening in {busio.backoff_delay(cfg, 0):.3f} s"
+        self.errors.append(msg)
+        log.warning(msg)
+
+    def _reopen_mavlink(self, i: int, now: float) -> None:
+        at, attempt = self._links_down[i]
+        if now < at:
+            return
+        m, cfg = self.config.mavlink, self.config.mavlink.reopen
+        dev = m.connections[i]
+        try:
+            conn = gm.connect(dev, self.dialect, source_system=m.system_id, source_component=m.component_id)
+            if m.signing is not None:
+                allowed = SENSOR_MESSAGE_IDS.values() if m.signing.unsigned_sensors else ()
+                gm.enable_signing(conn.mav, m.signing.key, link_id=m.signing.link_id, allow_unsigned=allowed)
+        except Exception as exc:
+            self.stats["mav_reopen_failures"] += 1
+            self._links_down[i] = (now + busio.backoff_delay(cfg, attempt + 1), attempt + 1)
+            log.info("MAVLink %s: reopen attempt %d failed (%r)", dev, attempt + 1, exc)
+            return
+        self.mavlinks[i] = conn
+        del self._links_down[i]
+        self.stats["mav_reopens"] += 1
+        for tap in getattr(self.recorder, "taps", (self.recorder,)):
+            hook = getattr(tap, "attach_connection", None)
+            if hook is not None:
+                hook(conn, i)
+        msg = f"MAVLink {dev}: reopened ({attempt + 1} attempt{'s' if attempt else ''})"
+        self.errors.append(msg)
+        log.warning(msg)
 
     def _handle(self, conn, msg, now: float) -> None:
         kind = msg.get_type()
@@ -608,7 +667,7 @@ class Gateway:
         return int((now - (self._t0 if self._t0 is not None else now)) * 1000) & 0xFFFFFFFF
 
     def _mav_send_all(self, msg) -> None:
-        for conn in self.mavlinks or ():
+        for conn in self._up_links():
             try:
                 conn.mav.send(msg)
             except Exception as exc:
@@ -662,7 +721,7 @@ class Gateway:
                 self._tid["node"] = dc.next_transfer_id(self._tid["node"])
         if now - self._last_status >= 1.0 / r.status_hz - 1e-9:
             self._last_status = now
-            for conn in self.mavlinks or ():
+            for conn in self._up_links():
                 try:
                     self._send_status(conn, now)
                 except Exception as exc:
