@@ -216,7 +216,8 @@ class BenchTap:
 
 # --------------------------------------------------------------------------- one run
 def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool, esc_hz: float,
-             fifo: bool = False, joint_hz: float | None = None, profile: Path | None = None) -> dict:
+             fifo: bool = False, joint_hz: float | None = None, profile: Path | None = None,
+             wait: str = "sleep") -> dict:
     import socket
 
     from gateway import busio
@@ -233,6 +234,7 @@ def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool
     d = tomllib.loads((ROOT / "gateway" / "example.toml").read_text())
     d["fmu"]["path"] = str(fmu)
     d["rates"]["loop_hz"] = rate
+    d["rates"]["wait"] = wait
     if joint_hz is not None and joint_hz < rate:
         d["joint_command"]["rate_hz"] = joint_hz
     d["safety"]["esc_timeout"] = 0.5
@@ -336,6 +338,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sched", choices=("default", "fifo"), default="default",
                     help="fifo: run the gateway (priority 50) and the sender (40) under SCHED_FIFO, as a "
                          "vehicle computer would run its gateway")
+    ap.add_argument("--wait", choices=("sleep", "spin"), default="sleep",
+                    help="rates.wait of the gateway between cycles (spin: busy-wait, one core at 100 %%)")
     ap.add_argument("--profile", type=Path, default=None,
                     help="write a cProfile of the first rate's measured run to this file (the timings are "
                          "then the profiler's, not the gateway's)")
@@ -362,7 +366,8 @@ def main(argv=None) -> int:
           f"{args.esc_hz:g} Hz x 8 ESCs; JOINT_COMMAND "
           f"{'every cycle' if args.joint_hz is None else f'at most {args.joint_hz:g} Hz'}; "
           f"{args.seconds:g} s measured per row after 1 s of warm-up; "
-          f"scheduling: {'SCHED_FIFO (gateway 50, sender 40)' if args.sched == 'fifo' else 'default (SCHED_OTHER, nice 0)'}\n")
+          f"scheduling: {'SCHED_FIFO (gateway 50, sender 40)' if args.sched == 'fifo' else 'default (SCHED_OTHER, nice 0)'}; "
+          f"gateway rates.wait = {args.wait}\n")
     runs = [(float(r), False) for r in args.rates.split(",")]
     if args.record:
         runs.append((1000.0, True))
@@ -370,7 +375,7 @@ def main(argv=None) -> int:
     if fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
     results = [run_rate(r, args.seconds, args.can, fmu, rec, args.esc_hz, fifo, args.joint_hz,
-                        args.profile if i == 0 else None) for i, (r, rec) in enumerate(runs)]
+                        args.profile if i == 0 else None, args.wait) for i, (r, rec) in enumerate(runs)]
     hdr = (f"{'rate':>10s} {'achieved':>9s} {'armed':>6s} {'overruns':>8s} {'CPU':>5s} | "
            f"{'jitter p50/p99/max us':>22s} | {'loop p50/p99/max us':>20s} | "
            f"{'latency gw p50/p99/max us':>26s} | {'end-to-end p50/p99/max us':>26s}")

@@ -94,11 +94,15 @@ class MavlinkConfig:
     reopen: ReopenConfig = ReopenConfig()  # [mavlink.reopen]: links the gateway opened itself
 
 
+WAIT_MODES = ("sleep", "spin")
+
+
 @dataclass(frozen=True)
 class RatesConfig:
     loop_hz: float
     node_status_hz: float
     status_hz: float  # UVMS_CONTROLLER_STATUS and HEARTBEAT on MAVLink
+    wait: str = "sleep"  # between cycles: "sleep" (the thread blocks) or "spin" (busy-waits)
 
     @property
     def period(self) -> float:
@@ -343,11 +347,14 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
 
     # [rates]
     rt = r.table(data, "rates")
-    r.unknown(rt, ("loop_hz", "node_status_hz", "status_hz"), "rates.")
+    r.unknown(rt, ("loop_hz", "node_status_hz", "status_hz", "wait"), "rates.")
     loop_hz = r.get(rt, "loop_hz", "rates.", "float", lo=1, hi=1000)
+    wait = r.get(rt, "wait", "rates.", "str", "sleep")
+    if wait not in WAIT_MODES:
+        raise r.err("rates.wait", f"one of {list(WAIT_MODES)}", wait)
     rates = RatesConfig(loop_hz,
                         r.get(rt, "node_status_hz", "rates.", "float", 1.0, lo=1, hi=min(loop_hz, 500)),
-                        r.get(rt, "status_hz", "rates.", "float", 1.0, lo=0.1, hi=loop_hz))
+                        r.get(rt, "status_hz", "rates.", "float", 1.0, lo=0.1, hi=loop_hz), wait)
     _check_step(r, params, "fmu.parameters.h", rates)
 
     # [safety]

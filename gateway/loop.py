@@ -240,17 +240,23 @@ class Gateway:
     def run(self, cycles: int | None = None) -> None:
         """cycle() at rates.loop_hz (monotonic clock) until stop(), shutdown() or ``cycles``."""
         period = self.config.rates.period
+        spin = self.config.rates.wait == "spin"
+        clock = time.monotonic
         self._stop = False
-        t_next = time.monotonic()
+        t_next = clock()
         n = 0
         while not self._stop and (cycles is None or n < cycles):
-            now = time.monotonic()
+            now = clock()
             self.cycle(now)
             n += 1
             t_next += period
-            delay = t_next - time.monotonic()
+            delay = t_next - clock()
             if delay > 0:
-                time.sleep(delay)
+                if spin:  # rates.wait = "spin": busy-wait, the core never idles (see docs/gateway.md)
+                    while clock() < t_next:
+                        pass
+                else:
+                    time.sleep(delay)
             else:
                 self.stats["overruns"] += 1
                 if delay < -period:  # more than a period late: do not try to catch up
