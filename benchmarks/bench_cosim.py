@@ -7,15 +7,16 @@ communication steps), controller dob with the tuned gains. Goal: the closed loop
 faster than real time (60 s simulated in <= 0.6 s of wall time).
 
 Measured:
-1. the Python master (uvms_fmu.cosim.run, fmpy's FMU2Slave/FMU3Slave instances driven through
-   direct ctypes calls: per step 3 doSteps + 3 getReal + 2 setReal), FMI 2 and FMI 3, without
-   the post-run d_true (truth=False): wall time of the loop, RTF = 60 s / wall;
+1. the masters of `uvms cosim` (uvms_fmu.cosim.run; fmpy's FMU2Slave/FMU3Slave instances, per step
+   3 doSteps + 3 getReal + 2 setReal): master="native" makes these calls from C
+   (uvms_fmu/native/cosim_loop.c), master="python" from Python through direct ctypes calls; FMI 2
+   and FMI 3, without the post-run d_true (truth=False): wall time of the loop, RTF = 60 s / wall;
 2. fmpy's container FMU (uvms_fmu.fmu.container: fmpy.container_fmu holding the three FMUs,
    connected natively, Jacobi), FMI 2 and FMI 3: (a) one doStep(0, 60 s) from Python (60,000
    fixed steps inside the container), (b) one doStep of 1 ms per communication step from Python
    through fmpy's FMU2Slave/FMU3Slave.doStep;
 3. per communication step, where the time goes: each FMU's doStep alone (direct ctypes call, the
-   FMU's own compute + the wrapper's checks), and the Python master's share (1. minus the three);
+   FMU's own compute + the wrapper's checks), and each master's share (1. minus the three);
 4. the controller alone: fmpy's FMU2Slave.setReal + doStep + getReal (and FMU3Slave
    setFloat64 + doStep + getFloat64) per step, the same through direct ctypes calls, against the
    numpy DOBController.step (the reference) at the same state; ratios.
@@ -96,20 +97,25 @@ def main(argv=None) -> int:
     for v in (2, 3):
         cosim.ensure_fmus(sc.vehicle.source, sc.arm.source, v, args.fmus)
 
-    # ------------------------------------------------------------ 1. Python master
+    # ------------------------------------------------------------ 1. the masters of uvms cosim
     rows = []
-    master = {}
-    for v in (2, 3):
-        best = None
-        for _ in range(args.repeat):
-            r = cosim.run(sc, "dob", gains=gains, fmi=v, fmu_dir=args.fmus, truth=False, build_missing=False)
-            tm = r.meta["timing"]
-            if best is None or tm["loop_s"] < best["loop_s"]:
-                best = tm
-        master[v] = best
-        err = float(np.max(np.abs(r.e[-1, 3:6])))
-        rows.append((f"Python master (fmpy, ctypes), FMI {v}", best["loop_s"], f"setup {best['setup_s']:.2f} s, "
-                     f"final |angle error| {np.degrees(err):.2f} deg"))
+    master = {}  # (master, v) -> best timing
+    for kind, label in (("native", "native master (C loop, fmpy instances)"),
+                        ("python", "Python master (fmpy, ctypes)")):
+        for v in (2, 3):
+            best = None
+            for _ in range(args.repeat):
+                r = cosim.run(sc, "dob", gains=gains, fmi=v, fmu_dir=args.fmus, truth=False,
+                              build_missing=False, master=kind)
+                if not r.meta["master"].startswith(kind):
+                    raise RuntimeError(f"asked for the {kind} master, ran: {r.meta['master']}")
+                tm = r.meta["timing"]
+                if best is None or tm["loop_s"] < best["loop_s"]:
+                    best = tm
+            master[(kind, v)] = best
+            err = float(np.max(np.abs(r.e[-1, 3:6])))
+            rows.append((f"{label}, FMI {v}", best["loop_s"], f"setup {best['setup_s']:.2f} s, "
+                         f"final |angle error| {np.degrees(err):.2f} deg"))
 
     # ------------------------------------------------------------ 2. container FMU
     container = {}
@@ -183,10 +189,13 @@ def main(argv=None) -> int:
                 parts[(v, m)] = b["median"]
                 total += b["median"]
                 print(f"FMI {v} {m}.doStep{'':26s} {us(b['median'])} {us(b['p90'])} {us(b['min'])}")
-            loop = master[v]["loop_s"] / n_steps
             print(f"FMI {v} sum of the three doSteps{'':21s} {us(total)}")
+            loop = master[("python", v)]["loop_s"] / n_steps
             print(f"FMI {v} Python master per step (from 1.){'':15s} {us(loop)}   "
                   f"-> master overhead {us(loop - total).strip()} us/step ({(loop - total) / loop * 100:.0f} %)")
+            loop = master[("native", v)]["loop_s"] / n_steps
+            print(f"FMI {v} native master per step (from 1.){'':15s} {us(loop)}   "
+                  f"(the doSteps above include a ctypes call each, the C loop's do not)")
         finally:
             for s in slaves.values():
                 s.free()
@@ -260,10 +269,12 @@ def main(argv=None) -> int:
     print()
 
     # ------------------------------------------------------------ verdict
-    best_master = min(master[v]["loop_s"] for v in (2, 3))
+    best_native = min(master[("native", v)]["loop_s"] for v in (2, 3))
+    best_master = min(master[("python", v)]["loop_s"] for v in (2, 3))
     best_cont = min(container.values())
-    rtf_m, rtf_c = sc.duration / best_master, sc.duration / best_cont
-    for what, rtf in (("Python fmpy master (best of FMI 2 / 3)", rtf_m), ("container FMU (best)", rtf_c)):
+    rtf_n, rtf_m, rtf_c = sc.duration / best_native, sc.duration / best_master, sc.duration / best_cont
+    for what, rtf in (("uvms cosim, native master (best of FMI 2 / 3)", rtf_n),
+                      ("uvms cosim, Python master (best of FMI 2 / 3)", rtf_m), ("container FMU (best)", rtf_c)):
         verdict = "PASS" if rtf >= GOAL_RTF else "FAIL"
         print(f"{verdict}  {what}: RTF {rtf:.1f} vs goal {GOAL_RTF:g} "
               f"({rtf / GOAL_RTF:.2f} of the goal; {GOAL_RTF / rtf:.1f}x too slow)" if rtf < GOAL_RTF else

@@ -203,3 +203,36 @@ def test_cli_cosim_and_compare_backend(fmu_dir, tmp_path, capsys):
                "--duration", "0.1", "--out", str(tmp_path / "p")])
     assert rc == 0
     assert RunResult.from_csv(tmp_path / "p" / "payload_pickup_dob.csv").meta["backend"] == "fmu"
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_native_and_python_masters_give_identical_runs(fmu_dir, version):
+    """The C loop (master="native", the default) and the Python loop make the same FMI calls in
+    the same order: identical RunResults, bit for bit, through a thruster failure, its detection
+    and a payload pick-up (events split the C loop into segments)."""
+    sc0 = load_scenario("thruster_failure")
+    ev = replace(sc0.events[0], t=0.305, detect_delay=0.1)
+    pick = replace(load_scenario("payload_pickup").events[0], t=0.55)
+    sc = comparable("thruster_failure", events=(ev, pick),
+                    segments=tuple(replace(s, t0=0.2, T=0.5) for s in sc0.segments))
+    a = cosim.run(sc, "dob", duration=0.8, fmi=version, fmu_dir=fmu_dir, build_missing=False, master="native")
+    b = cosim.run(sc, "dob", duration=0.8, fmi=version, fmu_dir=fmu_dir, build_missing=False, master="python")
+    assert a.meta["master"].startswith("native") and b.meta["master"].startswith("python")
+    for f in FIELDS:
+        x, y = getattr(a, f), getattr(b, f)
+        assert np.array_equal(x, y, equal_nan=True), f
+    assert np.any(a.esc[:, ev.thruster] == 0.0) and a.meta["failed_thrusters"]
+
+
+def test_first_step_at_is_the_python_loops_test():
+    dt = 0.01
+    for t_ev in (0.0, 0.01, 0.3, 0.305, 0.3 + 5e-13, 0.3 - 5e-13, 0.7, 1.23456):
+        for k in range(0, 40, 7):
+            kk = cosim._first_step_at(t_ev, k, dt)
+            assert kk > k and t_ev <= kk * dt + 1e-12
+            assert kk == k + 1 or not t_ev <= (kk - 1) * dt + 1e-12
+
+
+def test_unknown_master_is_refused(fmu_dir):
+    with pytest.raises(UVMSError, match=r"master: expected one of \['native', 'python'\], got 'fortran'"):
+        cosim.run(load_scenario("exp1_heading"), "dob", duration=0.1, fmu_dir=fmu_dir, master="fortran")

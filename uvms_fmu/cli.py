@@ -70,7 +70,8 @@ def _run_all(scenario: str, controllers: list[str], out: Path, duration: float |
         else:
             raise UVMSError(f"--backend: expected numpy or fmu, got {backend!r}")
         r.to_csv(out / f"{sc.name}_{c}.csv")
-        how = f" (FMI {fmi} FMUs, loop {r.meta['timing']['loop_s']:.2f} s)" if backend == "fmu" else ""
+        how = (f" (FMI {fmi} FMUs, {r.meta['master'].split(':')[0]} master, loop {r.meta['timing']['loop_s']:.2f} s)"
+               if backend == "fmu" else "")
         print(f"  {sc.name}: {c:12s} done in {time.perf_counter() - t0:5.1f} s{how}", flush=True)
         runs.append(r)
     metrics.write_summary_csv(runs, out / f"{sc.name}_metrics.csv")

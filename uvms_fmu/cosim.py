@@ -44,6 +44,7 @@ What differs from the numpy reference, by design:
 
 from __future__ import annotations
 
+import ctypes as C
 import math
 import time
 from pathlib import Path
@@ -219,10 +220,74 @@ def _layout(n: int, m: int, nt: int) -> tuple[dict, int]:
 
 
 # --------------------------------------------------------------------------- the run
+_CALLS = ("planner get", "plant get", "controller set", "controller doStep", "controller get",
+          "plant set", "plant doStep", "planner doStep")
+
+
+def _first_step_at(t_event: float, k: int, dt: float) -> int:
+    """The first step k' > k whose time k' dt satisfies the Python loop's test t_event <= k' dt + 1e-12."""
+    kk = max(k + 1, int(math.ceil((t_event - 1e-12) / dt)))
+    while kk - 1 > k and t_event <= (kk - 1) * dt + 1e-12:
+        kk -= 1
+    while not t_event <= kk * dt + 1e-12:
+        kk += 1
+    return kk
+
+
+def _native_loop(loop, fmi, rp, rc, rq, p_get, q_get, c_set, c_get, q_set, buf, le, n_log, n_steps, dt,
+                 events, pending, apply_events) -> None:
+    """Run the C loop from event step to event step; apply the events in Python in between, at the
+    steps where the Python loop applies them (before that step's calls)."""
+    from . import native
+
+    def calls(raw):
+        a = raw.addr
+        return native.FmuCalls(raw.c, a["get"], a["set"], a["step"])
+
+    def io(spec):
+        addr, n, offset_bytes = spec
+        return native.Io(addr, n, offset_bytes // 8)
+
+    fp, fc, fq = calls(rp), calls(rc), calls(rq)
+    ios = [io(x) for x in (p_get, q_get, c_set, c_get, q_set)]
+    k_fail = C.c_long(-1)
+    ptr = C.c_void_p(buf.ctypes.data)
+    row_len = buf.shape[1]
+    k = 0
+    while k <= n_steps:
+        if events or pending:
+            apply_events(k * dt)
+        k_next = n_steps + 1
+        if events:
+            k_next = min(k_next, _first_step_at(events[0].t, k, dt))
+        for td, _ in pending:
+            k_next = min(k_next, _first_step_at(td, k, dt))
+        rc_ = loop(fmi, C.byref(fp), C.byref(fc), C.byref(fq), *(C.byref(x) for x in ios), ptr, row_len, le,
+                   n_log, n_steps, k, k_next, dt, C.byref(k_fail))
+        if rc_:
+            call, status = rc_ & 0xFF, rc_ >> 8
+            raw = (rp, rq, rc, rc, rc, rq, rq, rp)[call - 1]
+            name = _CALLS[call - 1].split()[1]
+            raw.check(status, f"{name} at t = {k_fail.value * dt:g} s")
+            raise UVMSError(f"{_CALLS[call - 1]} at t = {k_fail.value * dt:g} s failed (status {status})")
+        k = k_next
+
+
+MASTERS = ("native", "python")
+
+
 def run(sc: Scenario, controller: str, gains=None, duration: float | None = None, fmi: int = 2,
-        fmu_dir: Path | None = None, truth: bool = True, build_missing: bool = True, progress=None):
+        fmu_dir: Path | None = None, truth: bool = True, build_missing: bool = True, progress=None,
+        master: str = "native"):
     """Co-simulate `sc` with the named controller on the FMUs; returns a results.RunResult like
-    simulate.run (meta['backend'] = 'fmu', meta['timing'] in seconds: setup, loop, post)."""
+    simulate.run (meta['backend'] = 'fmu', meta['timing'] in seconds: setup, loop, post).
+
+    master: "native" runs the loop's FMI calls from C (uvms_fmu/native/cosim_loop.c, compiled on
+    first use; the FMUs are loaded and initialised by fmpy either way), "python" from Python through
+    ctypes; both make the same calls in the same order, so their results are identical. "native"
+    falls back to "python" (meta['master'] says which ran) where no C compiler is available."""
+    if master not in MASTERS:
+        raise UVMSError(f"master: expected one of {list(MASTERS)}, got {master!r}")
     from fmpy import read_model_description
 
     from .controllers import Allocator
@@ -296,52 +361,70 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
             fl3 = rc._fp + [rc._lp]
             fq3 = rq._fp + [rq._lp]
             fp3 = rp._fp + [rp._lp]
+        def apply_events(t: float) -> None:
+            while events and events[0].t <= t + 1e-12:
+                ev = events.pop(0)
+                if ev.kind == "payload":  # the plant's tunable payload_mass, from this step on
+                    plant.set({"payload_mass": ev.mass})
+                    continue
+                failed[ev.thruster] = True
+                plant.set({f"thruster_failed[{ev.thruster + 1}]": True})
+                pending.append((ev.t + ev.detect_delay, ev.thruster))
+            for td, i in list(pending):
+                if td <= t + 1e-12:
+                    ctrl.set({f"thruster_enabled[{i + 1}]": False})
+                    pending.remove((td, i))
+
+        loop = None
+        used = "python"
+        if master == "native":
+            try:
+                from . import native
+
+                loop = native.cosim_loop()
+                used = "native"
+            except Exception as exc:  # no compiler, a failed build: the Python loop, said in meta
+                used = f"python (native unavailable: {exc})"
         t_loop = time.perf_counter()
-        for k in range(n_steps + 1):
-            t = k * dt
-            if events or pending:
-                while events and events[0].t <= t + 1e-12:
-                    ev = events.pop(0)
-                    if ev.kind == "payload":  # the plant's tunable payload_mass, from this step on
-                        plant.set({"payload_mass": ev.mass})
-                        continue
-                    failed[ev.thruster] = True
-                    plant.set({f"thruster_failed[{ev.thruster + 1}]": True})
-                    pending.append((ev.t + ev.detect_delay, ev.thruster))
-                for td, i in list(pending):
-                    if td <= t + 1e-12:
-                        ctrl.set({f"thruster_enabled[{i + 1}]": False})
-                        pending.remove((td, i))
-            row = base + (k // le if k % le == 0 else n_log) * stride
-            if v2:
-                r1 = pg(pc, p_get, p_n, row + o_p)
-                r2 = qg(qc, q_get, q_n, row + o_q)
-                r3 = cs(cc, c_set, c_n, row + o_ci)
-                r4 = cstep(cc, t, dt, 1)
-                r5 = cg(cc, c_get, c_gn, row + o_co)
-            else:
-                r1 = pg(pc, p_get, p_n, row + o_p, p_n)
-                r2 = qg(qc, q_get, q_n, row + o_q, q_n)
-                r3 = cs(cc, c_set, c_n, row + o_ci, c_n)
-                r4 = cstep(cc, t, dt, True, *fl3)
-                r5 = cg(cc, c_get, c_gn, row + o_co, c_gn)
-            if r1 | r2 | r3 | r4 | r5:
-                for raw, r, what in ((rp, r1, "get"), (rq, r2, "get"), (rc, r3, "set"), (rc, r4, "doStep"),
-                                     (rc, r5, "get")):
-                    raw.check(r, f"{what} at t = {t:g} s")
-            if k == n_steps:
-                break
-            if v2:
-                r1 = qs(qc, q_set, q_sn, row + o_co)
-                r2 = qstep(qc, t, dt, 1)
-                r3 = pstep(pc, t, dt, 1)
-            else:
-                r1 = qs(qc, q_set, q_sn, row + o_co, q_sn)
-                r2 = qstep(qc, t, dt, True, *fq3)
-                r3 = pstep(pc, t, dt, True, *fp3)
-            if r1 | r2 | r3:
-                for raw, r, what in ((rq, r1, "set"), (rq, r2, "doStep"), (rp, r3, "doStep")):
-                    raw.check(r, f"{what} at t = {t:g} s")
+        if loop is not None:
+            _native_loop(loop, fmi, rp, rc, rq, (p_get, p_n, o_p), (q_get, q_n, o_q), (c_set, c_n, o_ci),
+                         (c_get, c_gn, o_co), (q_set, q_sn, o_co), buf, le, n_log, n_steps, dt,
+                         events, pending, apply_events)
+        else:
+            for k in range(n_steps + 1):
+                t = k * dt
+                if events or pending:
+                    apply_events(t)
+                row = base + (k // le if k % le == 0 else n_log) * stride
+                if v2:
+                    r1 = pg(pc, p_get, p_n, row + o_p)
+                    r2 = qg(qc, q_get, q_n, row + o_q)
+                    r3 = cs(cc, c_set, c_n, row + o_ci)
+                    r4 = cstep(cc, t, dt, 1)
+                    r5 = cg(cc, c_get, c_gn, row + o_co)
+                else:
+                    r1 = pg(pc, p_get, p_n, row + o_p, p_n)
+                    r2 = qg(qc, q_get, q_n, row + o_q, q_n)
+                    r3 = cs(cc, c_set, c_n, row + o_ci, c_n)
+                    r4 = cstep(cc, t, dt, True, *fl3)
+                    r5 = cg(cc, c_get, c_gn, row + o_co, c_gn)
+                if r1 | r2 | r3 | r4 | r5:
+                    for raw, r, what in ((rp, r1, "get"), (rq, r2, "get"), (rc, r3, "set"), (rc, r4, "doStep"),
+                                         (rc, r5, "get")):
+                        raw.check(r, f"{what} at t = {t:g} s")
+                if k == n_steps:
+                    break
+                if v2:
+                    r1 = qs(qc, q_set, q_sn, row + o_co)
+                    r2 = qstep(qc, t, dt, 1)
+                    r3 = pstep(pc, t, dt, 1)
+                else:
+                    r1 = qs(qc, q_set, q_sn, row + o_co, q_sn)
+                    r2 = qstep(qc, t, dt, True, *fq3)
+                    r3 = pstep(pc, t, dt, True, *fp3)
+                if r1 | r2 | r3:
+                    for raw, r, what in ((rq, r1, "set"), (rq, r2, "doStep"), (rp, r3, "doStep")):
+                        raw.check(r, f"{what} at t = {t:g} s")
         t_post = time.perf_counter()
         failed_at_end = failed.copy()
     finally:
@@ -390,7 +473,8 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
             "gains": {f: _jsonable(getattr(gains, f)) for f in gains.__dataclass_fields__},
             "dt": sc.dt, "dt_plant": sc.dt_plant, "h": sc.h, "backend": "fmu", "fmi": fmi,
             "fmus": {k: str(v) for k, v in paths.items()},
-            "master": "fmpy (ctypes calls), Gauss-Seidel: planner + plant outputs -> controller -> plant",
+            "master": f"{used}: FMI calls from {'C' if used == 'native' else 'Python (ctypes)'} on fmpy's "
+                      "instances, Gauss-Seidel: planner + plant outputs -> controller -> plant",
             "d_true": "from the plant FMU's nudot/qddot (numpy NominalModel)" if truth else "not computed (nan)",
             "failed_thrusters": [thr_names[i] for i in np.flatnonzero(failed_at_end)],
             "timing": {"setup_s": t_loop - t_setup, "loop_s": t_post - t_loop, "post_s": t_end - t_post,

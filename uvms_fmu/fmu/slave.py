@@ -234,6 +234,9 @@ class RawCalls:
         self.c = f.component.value if hasattr(f.component, "value") else f.component
         addr = lambda name: C.cast(getattr(f.dll, name), C.c_void_p).value  # noqa: E731
         vp, sz, dbl = C.c_void_p, C.c_size_t, C.c_double
+        names = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep") if self.v == 2 else \
+            ("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep")
+        self.addr = dict(zip(("get", "set", "step"), map(addr, names)))  # for callers in C
         if self.v == 2:
             self._get = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp)(addr("fmi2GetReal"))
             self._set = C.CFUNCTYPE(C.c_int, vp, vp, sz, vp)(addr("fmi2SetReal"))
