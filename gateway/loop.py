@@ -127,8 +127,8 @@ class Gateway:
         # MAVLink links the gateway opened itself are reopened with backoff ([mavlink.reopen]):
         # index -> (time of the next attempt, attempts so far) while the link is down
         self._links_down: dict[int, tuple[float, int]] = {}
-        # frames sent in the last two cycles, to recognise them when the interface loops them back
         self._thruster_escs = [(o.thruster, o.esc_index) for o in config.outputs]  # (k of esc[k], ESC index)
+        # frames sent in the last two cycles, to recognise them when the interface loops them back
         self._echo_old: set[tuple[int, bytes]] = set()
         self._echo_new: set[tuple[int, bytes]] = set()
 
@@ -155,11 +155,8 @@ class Gateway:
             self.setpoint = self.fmu.setpoint()
             if self.planner is not None:
                 self.planner.load(len(self.setpoint["xi_d"]))
-            sg = self.config.mavlink.signing
-            if sg is not None:
-                allowed = SENSOR_MESSAGE_IDS.values() if sg.unsigned_sensors else ()
-                for conn in self.mavlinks:
-                    gm.enable_signing(conn.mav, sg.key, link_id=sg.link_id, allow_unsigned=allowed)
+            for conn in self.mavlinks:
+                self._set_up_signing(conn)
         except BaseException:
             self.fmu.free()
             if self.planner is not None:
@@ -494,6 +491,13 @@ class Gateway:
                 except Exception as exc:
                     self._error("mav_errors", f"MAVLink {msg.get_type()}: {exc!r}")
 
+    def _set_up_signing(self, conn) -> None:
+        """mavlink.signing on one connection (nothing when signing is off)."""
+        sg = self.config.mavlink.signing
+        if sg is not None:
+            allowed = SENSOR_MESSAGE_IDS.values() if sg.unsigned_sensors else ()
+            gm.enable_signing(conn.mav, sg.key, link_id=sg.link_id, allow_unsigned=allowed)
+
     def _up_links(self):
         """The MAVLink connections that are up (not closed, waiting for a reopen)."""
         for i, conn in enumerate(self.mavlinks or ()):
@@ -521,12 +525,13 @@ class Gateway:
             return
         m, cfg = self.config.mavlink, self.config.mavlink.reopen
         dev = m.connections[i]
+        conn = None
         try:
             conn = gm.connect(dev, self.dialect, source_system=m.system_id, source_component=m.component_id)
-            if m.signing is not None:
-                allowed = SENSOR_MESSAGE_IDS.values() if m.signing.unsigned_sensors else ()
-                gm.enable_signing(conn.mav, m.signing.key, link_id=m.signing.link_id, allow_unsigned=allowed)
+            self._set_up_signing(conn)
         except Exception as exc:
+            if conn is not None:
+                _close(conn)
             self.stats["mav_reopen_failures"] += 1
             self._links_down[i] = (now + busio.backoff_delay(cfg, attempt + 1), attempt + 1)
             log.info("MAVLink %s: reopen attempt %d failed (%r)", dev, attempt + 1, exc)
