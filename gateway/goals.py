@@ -4,7 +4,9 @@
   :class:`GoalError` saying why it is not one (frame, type mask, non-finite values).
 * :func:`vehicle_targets` - a vehicle goal -> target per task axis (yaw the short way round).
 * :func:`min_jerk` and :class:`MinJerkMove` - the built-in minimum-jerk move of the set point
-  (the same polynomial as uvms_fmu.planner.quintic and the planner FMU's quintic segments).
+  (the same polynomial as uvms_fmu.planner.quintic and the planner FMU's quintic segments); a goal
+  that arrives during a move is blended in (:func:`quintic_from`: from the present velocity and
+  acceleration, no jump).
 * :func:`hold_setpoint` - the set point latched when the gateway enters a failsafe "hold".
 
 Task axes are 1-based as the FMU's ``xi_d[k]``: 1..3 x, y, z (m, NED), 4..6 phi, theta, psi (rad),
@@ -99,25 +101,80 @@ def min_jerk(a: float, b: float, T: float, t: float) -> tuple[float, float, floa
     return x, xd, xdd
 
 
+def quintic_from(a: float, va: float, aa: float, b: float, T: float, t: float) -> tuple[float, float, float]:
+    """The quintic from position a, velocity va, acceleration aa at 0 to rest at b at T (the
+    minimum-jerk move with these boundary conditions): (x, xdot, xddot) at t, clipped (b at rest
+    after T). With va = aa = 0 it is :func:`min_jerk`'s polynomial (which the caller then uses)."""
+    if not T > 0:
+        raise ValueError(f"T: expected > 0, got {T!r}")
+    if t >= T:
+        return b, 0.0, 0.0
+    t = max(t, 0.0)
+    d = b - a
+    c3 = (20 * d - 12 * va * T - 3 * aa * T * T) / (2 * T ** 3)
+    c4 = (-30 * d + 16 * va * T + 3 * aa * T * T) / (2 * T ** 4)
+    c5 = (12 * d - 6 * va * T - aa * T * T) / (2 * T ** 5)
+    x = a + t * (va + t * (aa / 2 + t * (c3 + t * (c4 + t * c5))))
+    xd = va + t * (aa + t * (3 * c3 + t * (4 * c4 + t * 5 * c5)))
+    xdd = aa + t * (6 * c3 + t * (12 * c4 + t * 20 * c5))
+    return x, xd, xdd
+
+
 class MinJerkMove:
     """The built-in move of the whole set point: axes in ``targets`` go from ``start`` to their
     target in T seconds, the others stay at ``start``. :meth:`sample` gives (xi_d, xidot_d,
-    xiddot_d) at the move's time, :meth:`advance` moves the time on by one step."""
+    xiddot_d) at the move's time, :meth:`advance` moves the time on by one step.
+
+    :meth:`retarget` blends a new goal into a running move: each newly targeted axis starts a new
+    quintic from where the set point is now, with its present velocity and acceleration (no jump in
+    xidot_d or xiddot_d), to rest at its new target T seconds later; the other axes go on with
+    their own moves."""
 
     def __init__(self, start: Sequence[float], targets: Mapping[int, float], T: float):
         self.start = [float(v) for v in start]
-        self.targets = dict(targets)
-        for axis in self.targets:
-            if not 1 <= axis <= len(self.start):
-                raise ValueError(f"axis {axis}: expected 1..{len(self.start)}")
-        self.T = float(T)
         self.t = 0.0
         self._k = 0
+        # axis -> (t0, a, va, aa, target, T): the axis' move, started at the move's time t0
+        self._moves: dict[int, tuple[float, float, float, float, float, float]] = {}
+        self.retarget(targets, T)
+
+    def _check(self, targets: Mapping[int, float], T: float) -> None:
+        for axis in targets:
+            if not 1 <= axis <= len(self.start):
+                raise ValueError(f"axis {axis}: expected 1..{len(self.start)}")
+        if not T > 0:
+            raise ValueError(f"T: expected > 0, got {T!r}")
+
+    def _axis(self, axis: int) -> tuple[float, float, float]:
+        mv = self._moves.get(axis)
+        if mv is None:
+            return self.start[axis - 1], 0.0, 0.0
+        t0, a, va, aa, b, T = mv
+        if va == 0.0 and aa == 0.0:
+            return min_jerk(a, b, T, self.t - t0)
+        return quintic_from(a, va, aa, b, T, self.t - t0)
+
+    def retarget(self, targets: Mapping[int, float], T: float) -> None:
+        """New targets for some axes from now on (see the class docstring)."""
+        self._check(targets, T)
+        T = float(T)
+        for axis, b in targets.items():
+            x, xd, xdd = self._axis(axis)
+            self._moves[axis] = (self.t, x, xd, xdd, float(b), T)
+
+    @property
+    def targets(self) -> dict[int, float]:
+        return {axis: mv[4] for axis, mv in self._moves.items()}
+
+    @property
+    def T(self) -> float:
+        """Time from the move's start until every axis is at rest."""
+        return max((t0 + T for t0, *_, T in self._moves.values()), default=0.0)
 
     def sample(self) -> tuple[list[float], list[float], list[float]]:
         x, xd, xdd = list(self.start), [0.0] * len(self.start), [0.0] * len(self.start)
-        for axis, b in self.targets.items():
-            x[axis - 1], xd[axis - 1], xdd[axis - 1] = min_jerk(self.start[axis - 1], b, self.T, self.t)
+        for axis in self._moves:
+            x[axis - 1], xd[axis - 1], xdd[axis - 1] = self._axis(axis)
         return x, xd, xdd
 
     def advance(self, dt: float) -> None:

@@ -637,6 +637,8 @@ class Gateway:
                 if self.planner is not None:
                     self.planner.start(xi_d, targets=targets)
                     self.trajectory = self.planner
+                elif isinstance(self.trajectory, gl.MinJerkMove):  # a move runs: blend the new goal in
+                    self.trajectory.retarget(targets, pc.duration)
                 else:
                     self.trajectory = gl.MinJerkMove(xi_d, targets, pc.duration)
             else:

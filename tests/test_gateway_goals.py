@@ -82,6 +82,52 @@ def test_min_jerk_equals_the_numpy_reference():
         gl.min_jerk(0, 1, 0, 0.5)
 
 
+def test_quintic_from_meets_its_boundary_conditions_and_is_min_jerk_from_rest():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        a, va, aa, b = rng.normal(0, 1, 4)
+        T = float(rng.uniform(0.2, 5.0))
+        assert gl.quintic_from(a, va, aa, b, T, 0.0) == pytest.approx((a, va, aa), abs=1e-12)
+        x, xd, xdd = gl.quintic_from(a, va, aa, b, T, T - 1e-12)  # the polynomial just before T
+        assert (x, xd, xdd) == pytest.approx((b, 0.0, 0.0), abs=1e-6)
+        assert gl.quintic_from(a, va, aa, b, T, T + 1.0) == (b, 0.0, 0.0)
+        for t in np.linspace(0, T, 7):
+            assert gl.quintic_from(a, 0.0, 0.0, b, T, t) == pytest.approx(gl.min_jerk(a, b, T, t), abs=1e-12)
+        # xdot and xddot are the derivatives of x (central differences)
+        t, h = 0.37 * T, 1e-5
+        xm, xp = gl.quintic_from(a, va, aa, b, T, t - h), gl.quintic_from(a, va, aa, b, T, t + h)
+        x, xd, xdd = gl.quintic_from(a, va, aa, b, T, t)
+        assert (xp[0] - xm[0]) / (2 * h) == pytest.approx(xd, abs=1e-5 * (1 + abs(xd)))
+        assert (xp[1] - xm[1]) / (2 * h) == pytest.approx(xdd, abs=1e-4 * (1 + abs(xdd)))
+
+
+def test_a_goal_during_a_move_is_blended_in_without_a_jump():
+    start = [0.0] * N
+    mv = gl.MinJerkMove(start, {1: 1.0, 3: 0.5}, 4.0)
+    dt = 0.01
+    for _ in range(150):  # 1.5 s into the move: x and z moving
+        mv.advance(dt)
+    before = mv.sample()
+    mv.retarget({1: -1.0}, 2.0)  # x turns round; z goes on with its own move
+    after = mv.sample()
+    assert after == before  # position, velocity and acceleration are continuous at the switch
+    assert before[1][0] > 0.1  # (it was moving)
+    xs = []
+    while mv.t < 4.0 + 1e-9:
+        mv.advance(dt)
+        xs.append(mv.sample())
+    assert mv.targets == {1: -1.0, 3: 0.5} and mv.T == pytest.approx(4.0) and mv.done
+    x_end, z_end = xs[-1][0][0], xs[-1][0][2]
+    assert x_end == pytest.approx(-1.0) and z_end == pytest.approx(0.5)
+    # z followed its original move exactly
+    for k, (x, xd, xdd) in enumerate(xs):
+        t = 1.5 + (k + 1) * dt
+        assert (x[2], xd[2], xdd[2]) == pytest.approx(gl.min_jerk(0.0, 0.5, 4.0, t), abs=1e-12)
+    # no step anywhere in x's velocity: per-step changes stay small
+    vx = [before[1][0]] + [s[1][0] for s in xs]
+    assert max(abs(b - a) for a, b in zip(vx, vx[1:])) < 0.05
+
+
 def test_hold_setpoint_latches_position_yaw_and_joints():
     xi_d = [1, 2, 3, 0.1, 0.2, 0.3, 0, 0, 0, 0]
     meas = {1: 5.0, 2: 6.0, 3: 7.0, 4: 0.4, 5: 0.5, 6: 0.6, 8: 0.9}
