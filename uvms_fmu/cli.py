@@ -120,6 +120,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("demo", help="the paper's two experiments with every controller")
     p.add_argument("--out", type=Path, default=Path("reports/demo"))
     p.add_argument("--duration", type=float, default=None)
+    p.add_argument("--backend", choices=("fmu", "numpy"), default="fmu",
+                   help="the native FMUs co-simulated (default; built if missing) or the numpy reference "
+                        "(the same runs to ~1e-12, about 100x slower)")
+    backend_options(p, default="fmu")
     p = sub.add_parser("tune-grid", help="the fair tuning protocol on the calm scenarios")
     p.add_argument("--controllers", default=None)
     p.add_argument("--duration", type=float, default=None)
@@ -172,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
             runs = {}
             for s in DEMO_SCENARIOS + ("exp1_heading_calm",):
                 print(f"== {s}")
-                runs[s] = _run_all(s, _controllers(None), args.out / s, args.duration, True)
+                runs[s] = _run_all(s, _controllers(None), args.out / s, args.duration, True, args.backend,
+                                   int(args.fmi), args.fmus, not args.no_truth)
             claims = args.out / "claims.md"
             claims.write_text(report(runs["exp1_heading"], runs["exp2_end_effector"],
                                      runs["exp1_heading_calm"]))
