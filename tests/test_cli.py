@@ -210,3 +210,19 @@ def test_controller_step_away_from_the_singularity_works(model_and_alloc, name):
     out = ctrl.step(ref, meas, 0.01)
     assert out.esc.shape == (8,) and np.all(np.isfinite(out.esc)) and np.all(np.abs(out.esc) <= 1.0)
     assert out.tau_q.shape == (params.n_joints,)
+
+
+def test_demo_runs_on_the_fmus(tmp_path, capsys):
+    """`uvms demo` (what `make demo` runs), shortened: every scenario and controller on the FMUs,
+    the reports and the claims file written."""
+    from uvms_fmu.fmu.testing import build_once
+
+    fmus = tmp_path / "fmus"
+    build_once(fmus)
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--duration", "0.3", "--fmus", str(fmus)]) == 0
+    text = capsys.readouterr().out
+    assert text.count("native master") == 15  # 3 scenarios x 5 controllers, each on the FMUs
+    for s in ("exp1_heading", "exp2_end_effector", "exp1_heading_calm"):
+        assert (out / s / "report.md").is_file() and list((out / s).glob("*_dob.csv"))
+    assert "C1" in (out / "claims.md").read_text()
