@@ -161,19 +161,26 @@ def test_dead_esc_is_detected_reallocated_and_station_held(tmp_path, fmu_dir):
     assert err.max() < 0.1
 
 
-def test_stale_sensor_puts_the_gateway_in_failsafe_within_its_timeout(tmp_path, fmu_dir):
-    """The ATTITUDE stream stops at t = 4 s: every ESC command is zero within the sensor timeout
-    (0.3 s) plus one cycle, and the gateway says why (stale eta[4..6], nu[4..6])."""
-    out = tmp_path / "stale"
-    res = run(STATION, out=out, duration=7.0, faults=[{"kind": "sensor_drop", "t": 4.0, "stream": "ATTITUDE"}],
+def _sensor_fault_zeroes_the_motors(tmp_path, fmu_dir, kind: str, timeout: float, label: str):
+    """An ATTITUDE fault (`kind`) from t = 4 s: every ESC command is zero within `timeout` plus a
+    cycle (and the plant step that applies it). Returns (events, fault start, the zero event, out)."""
+    out = tmp_path / kind
+    res = run(STATION, out=out, duration=7.0, faults=[{"kind": kind, "t": 4.0, "stream": "ATTITUDE"}],
               cosim=False, report=False, fmu_dir=fmu_dir)
     ev = res["bench_events"]
-    start = _first(ev, "fault_start", kind="sensor_drop")
+    start = _first(ev, "fault_start", kind=kind)
     zero = _first(ev, "motors_zero", after=start["t"])
     assert zero is not None
     delay = zero["t"] - start["t"]
-    print(f"stale ATTITUDE: all ESC commands zero {delay:.3f} s after the stream stopped")
-    assert delay <= SENSOR_TIMEOUT + CYCLE + CYCLE + SLACK  # + the plant step that applies it
+    print(f"{label} ATTITUDE: all ESC commands zero {delay:.3f} s after the fault")
+    assert delay <= timeout + CYCLE + CYCLE + SLACK
+    return ev, start, zero, out
+
+
+def test_stale_sensor_puts_the_gateway_in_failsafe_within_its_timeout(tmp_path, fmu_dir):
+    """The ATTITUDE stream stops at t = 4 s: every ESC command is zero within the sensor timeout
+    (0.3 s) plus one cycle, and the gateway says why (stale eta[4..6], nu[4..6])."""
+    ev, start, zero, out = _sensor_fault_zeroes_the_motors(tmp_path, fmu_dir, "sensor_drop", SENSOR_TIMEOUT, "stale")
     assert _first(ev, "gateway_disarmed", after=start["t"]) is not None
     p, _ = _plant(out)
     assert not np.any(_motors(p)[p["t"] > zero["t"]])  # and they stay zero (re-arm is refused)
@@ -205,16 +212,7 @@ def test_stalled_motor_is_detected_reallocated_and_station_held(tmp_path, fmu_di
 def test_frozen_sensor_stream_puts_the_gateway_in_failsafe(tmp_path, fmu_dir):
     """The ATTITUDE stream keeps coming from t = 4 s but with the values of that instant: every ESC
     command is zero within the freeze timeout (0.5 s) plus a cycle, and the gateway says why."""
-    out = tmp_path / "frozen"
-    res = run(STATION, out=out, duration=7.0, faults=[{"kind": "sensor_freeze", "t": 4.0, "stream": "ATTITUDE"}],
-              cosim=False, report=False, fmu_dir=fmu_dir)
-    ev = res["bench_events"]
-    start = _first(ev, "fault_start", kind="sensor_freeze")
-    zero = _first(ev, "motors_zero", after=start["t"])
-    assert zero is not None
-    delay = zero["t"] - start["t"]
-    print(f"frozen ATTITUDE: all ESC commands zero {delay:.3f} s after the stream froze")
-    assert delay <= FREEZE_TIMEOUT + CYCLE + CYCLE + SLACK
+    _, _, _, out = _sensor_fault_zeroes_the_motors(tmp_path, fmu_dir, "sensor_freeze", FREEZE_TIMEOUT, "frozen")
     log = (out / "gateway-1.log").read_text()
     assert "frozen input eta[4]" in log or "frozen input eta[6]" in log
 
