@@ -105,6 +105,16 @@ class Rig:
                 self.esc_bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=True))
             self.esc_tid = dc.next_transfer_id(self.esc_tid)
 
+    def configure_and_arm(self, cycles_after: int = 1) -> None:
+        """configure(), three cycles of sensors, the ground station's arm command, then
+        ``cycles_after`` cycles (the first of which handles the command)."""
+        self.gw.configure()
+        for _ in range(3):
+            self.cycle()
+        self.command(True)
+        for _ in range(cycles_after):
+            self.cycle()
+
     def command(self, arm: bool):
         self.gcs.mav.send(self.dialect.MAVLink_command_long_message(
             1, 1, MAV_CMD_COMPONENT_ARM_DISARM, 0, 1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0))

@@ -49,12 +49,7 @@ def test_ranges_in_the_config(tmp_path, fmu):
 def test_an_absurd_pitch_is_rejected_and_the_gateway_stays_armed(tmp_path, fmu, dialect):
     rig = Rig(write_config(tmp_path, fmu), dialect)
     try:
-        rig.gw.configure()
-        for _ in range(3):
-            rig.cycle()
-        rig.command(True)
-        for _ in range(5):
-            rig.cycle()
+        rig.configure_and_arm(5)
         assert rig.gw.state is State.ARMED
         before = rig.gw.stats["sensor_rejected"]
         rig.gcs.mav.send(dialect.MAVLink_attitude_message(int(rig.now * 1000), 0.0, 1e17, 0.1, 0, 0, 0))
@@ -70,11 +65,7 @@ def test_an_absurd_pitch_is_rejected_and_the_gateway_stays_armed(tmp_path, fmu, 
 def test_a_failed_fmu_is_reloaded_at_disarm_and_can_be_armed_again(tmp_path, fmu, dialect):
     rig = Rig(write_config(tmp_path, fmu), dialect)
     try:
-        rig.gw.configure()
-        for _ in range(3):
-            rig.cycle()
-        rig.command(True)
-        rig.cycle()
+        rig.configure_and_arm()
         assert rig.gw.state is State.ARMED
         # a value past the bus checks (set directly): the FMU itself refuses the step
         rig.gw.values["eta[5]"] = math.radians(89.5)
@@ -165,12 +156,7 @@ def test_a_stalled_motor_is_failed_and_reallocated(tmp_path, fmu, dialect):
 
     rig.esc_status = status
     try:
-        rig.gw.configure()
-        for _ in range(3):
-            rig.cycle()
-        rig.command(True)
-        for _ in range(10):
-            rig.cycle()
+        rig.configure_and_arm(10)
         assert rig.gw.state is State.ARMED and not rig.gw.failed_escs
         victim.append(max(range(8), key=lambda i: abs(rig.gw.commands[i])))
         assert abs(rig.gw.commands[victim[0]]) > 0.15
@@ -210,10 +196,7 @@ def test_a_frozen_stream_puts_the_gateway_in_failsafe(tmp_path, fmu, dialect):
 
     rig.sensors = sensors
     try:
-        rig.gw.configure()
-        for _ in range(3):
-            rig.cycle()
-        rig.command(True)
+        rig.configure_and_arm(0)
         while rig.now < 0.5:
             rig.cycle()
         assert rig.gw.state is State.ARMED
@@ -241,11 +224,7 @@ def test_joint_command_at_its_own_rate_and_zeros_at_once(tmp_path, fmu, dialect)
         return out
 
     try:
-        rig.gw.configure()
-        for _ in range(3):
-            rig.cycle()
-        rig.command(True)
-        rig.cycle()
+        rig.configure_and_arm()
         joint_commands()
         for _ in range(50):
             rig.cycle()
