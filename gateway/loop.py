@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from collections import deque
 from typing import Sequence
@@ -239,6 +240,7 @@ class Gateway:
         period = self.config.rates.period
         spin = self.config.rates.wait == "spin"
         clock = time.monotonic
+        yield_cpu = getattr(os, "sched_yield", lambda: None)
         self._stop = False
         t_next = clock()
         n = 0
@@ -249,9 +251,9 @@ class Gateway:
             t_next += period
             delay = t_next - clock()
             if delay > 0:
-                if spin:  # rates.wait = "spin": busy-wait, the core never idles (see docs/gateway.md)
-                    while clock() < t_next:
-                        pass
+                if spin:  # rates.wait = "spin": the core never idles (see docs/gateway.md); other
+                    while clock() < t_next:  # runnable tasks get it meanwhile (sched_yield)
+                        yield_cpu()
                 else:
                     time.sleep(delay)
             else:
