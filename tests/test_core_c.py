@@ -303,6 +303,33 @@ def test_plant_rk4_step_matches_numpy(lib, arm):
             assert_rel("plant RK4 step", got, plant.x)
 
 
+def test_plant_rk4_large_steps_match_numpy(lib, arm):
+    """Steps long enough that the RK4 stages turn the joints and the attitude by more than the C
+    step's small-angle range (1/64 rad: there it calls cos and sin itself), with thruster commands
+    that sweep the curve across its nodes within one step."""
+    params = PRESETS[arm]
+    rng = np.random.default_rng(24)
+    model = PlantModel(params)
+    pm = plant_model_c(lib, params)
+    m, nt = params.n_joints, params.vehicle.n_thrusters
+    for dt in (0.05, 0.2):
+        eta, q, nu, qd, c_act, tau_q, v_c = random_plant_inputs(params, rng)
+        nu[3:6] = rng.choice([-1.0, 1.0], 3) * rng.uniform(0.5, 1.0, 3)  # > 1/64 rad per half step
+        qd = rng.choice([-1.0, 1.0], m) * rng.uniform(0.5, 1.0, m)
+        c_cmd = -np.sign(c_act) * rng.uniform(0.5, 1.0, nt)  # the actuators cross the curve's middle
+        plant = Plant(model, eta, q, nu, qd)
+        plant.c_act = c_act.copy()
+        x = plant_state_c(eta, q, nu, qd, c_act)
+        plant.step(dt, c_cmd, tau_q, v_c)
+        msg = msgbuf()
+        rc = lib.uvms_plant_step(C.byref(pm), C.byref(x), dt, cp.dptr(arr(c_cmd)), cp.dptr(arr(tau_q)),
+                                 cp.dptr(arr(v_c)), msg, len(msg))
+        assert rc == cp.OK, msg.value
+        got = np.concatenate((cp.view(x.eta), cp.view(x.q)[:m], cp.view(x.nu), cp.view(x.qd)[:m],
+                              cp.view(x.c_act)[:nt]))
+        assert_rel("plant RK4 step (large)", got, plant.x)
+
+
 def test_plant_trim_matches_simulate_trim_commands(lib, arm):
     from uvms_fmu.simulate import trim_commands
 

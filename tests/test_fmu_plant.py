@@ -179,11 +179,6 @@ def test_plant_refusals(fmus, version):
         s.free()
     s = Slave(path)
     try:
-        s.initialize({"dt_internal": 0.003})
-        with pytest.raises(FMICallException):
-            s.step(0.0, DT)
-        assert "multiple of the internal step dt_internal = 0.003" in s.errors()[-1]
-        s.fmu.reset()
         s.initialize({"eta0[5]": math.pi / 2})  # pitch 90 deg: the RK4 step refuses it
         with pytest.raises(FMICallException):
             s.step(0.0, DT)
@@ -194,5 +189,44 @@ def test_plant_refusals(fmus, version):
         with pytest.raises(FMICallException):
             s.step(0.0, DT)
         assert "input 'esc[1]' = nan" in s.errors()[-1]
+    finally:
+        s.free()
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_step_off_the_internal_grid_ends_with_a_shorter_rk4_step(fmus, version):
+    """A communication step that is not a multiple of dt_internal (fmpy and fmusim shorten the last
+    step to the stop time or an input event): whole RK4 steps of dt_internal, then one of the
+    remainder, as the numpy Plant stepped the same way (2.5 dt_internal = 2 steps + a half step)."""
+    h = 0.004
+    s = Slave(str(fmus["UVMSPlant", version]))
+    try:
+        s.initialize({"dt_internal": h})
+        model = PlantModel(PARAMS)
+        plant = Plant(model, np.zeros(6), PARAMS.arm.home)
+        rng = np.random.default_rng(8)
+        t = 0.0
+        for k, (dt, steps) in enumerate(((2.5 * h, (h, h, 0.5 * h)), (0.01, (h, h, 0.01 - 2 * h)),
+                                         (0.3 * h, (0.3 * h,)), (2 * h, (h, h)))):
+            esc, tau_q = rng.uniform(-0.5, 0.5, NT), rng.uniform(-1.5, 1.5, M)
+            s.set_vector("esc", esc)
+            s.set_vector("tau_q", tau_q)
+            if k == 0:  # what a plant that rounded the step, or took it in one, would give
+                wrong = []
+                for split in ((h, h, h), (2.5 * h,)):
+                    p = Plant(model, np.zeros(6), PARAMS.arm.home)
+                    for hk in split:
+                        p.step(hk, esc, tau_q, np.zeros(3))
+                    wrong.append(p.x)
+            s.step(t, dt)
+            t += dt
+            for hk in steps:
+                plant.step(hk, esc, tau_q, np.zeros(3))
+            for name, want in (("eta", plant.eta), ("nu", plant.nu), ("q", plant.q), ("qdot", plant.qd)):
+                assert _rel(s.vector(name), want) < 1e-9, (dt, name)
+            if k == 0:
+                got = np.concatenate([s.vector(n) for n in ("eta", "q", "nu", "qdot")])
+                for w in wrong:  # the test can tell them apart (10x its tolerance at least)
+                    assert _rel(got, w[:len(got)]) > 1e-8
     finally:
         s.free()

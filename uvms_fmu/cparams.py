@@ -87,9 +87,18 @@ class uvms_plant_switches(C.Structure):
     _fields_ = [("damping", _I), ("hydrostatics", _I), ("added_mass", _I)]
 
 
+class uvms_plant_consts(C.Structure):
+    _fields_ = [("Fd", _a(_D, MAX_JOINTS, 3, 3)), ("pd", _a(_D, MAX_JOINTS, 3)),
+                ("lm", _a(_D, MAX_JOINTS + 1)),
+                ("lh", _a(_D, MAX_JOINTS + 1, 3)), ("lI", _a(_D, MAX_JOINTS + 1, 3, 3)),
+                ("mid", _a(_D, MAX_JOINTS + 1, 3)), ("u", _a(_D, MAX_JOINTS + 1, 3)),
+                ("kd", _a(_D, MAX_JOINTS + 1)), ("kf", _a(_D, MAX_JOINTS + 1)),
+                ("rh", _a(_D, MAX_JOINTS + 1, 3)), ("slope", _a(_D, MAX_CURVE))]
+
+
 class uvms_plant_model(C.Structure):
     _fields_ = [("p", uvms_params), ("sw", uvms_plant_switches), ("chain", uvms_chain),
-                ("B", _a(_D, 6, MAX_THRUSTERS))]
+                ("B", _a(_D, 6, MAX_THRUSTERS)), ("k", uvms_plant_consts)]
 
 
 class uvms_plant_state(C.Structure):
@@ -103,7 +112,7 @@ class uvms_task(C.Structure):
 
 
 class uvms_nominal(C.Structure):
-    _fields_ = [("p", uvms_params), ("chain", uvms_chain)]
+    _fields_ = [("p", uvms_params), ("chain", uvms_chain), ("k", uvms_plant_consts)]
 
 
 _GAIN_VECTORS = ("C1", "C2", "Kp", "sigma", "phi", "K_bw", "int_limit", "gamma", "lam", "sigma_min",
@@ -120,7 +129,7 @@ class uvms_gains(C.Structure):
 class uvms_ctrl(C.Structure):
     _fields_ = [("type", _I), ("h", _D), ("nominal", uvms_nominal), ("gains", uvms_gains),
                 ("B", _a(_D, 6, MAX_THRUSTERS)), ("f_min", _D), ("f_max", _D),
-                ("weights", _a(_D, MAX_THRUSTERS))]
+                ("weights", _a(_D, MAX_THRUSTERS)), ("alloc_ok", _I), ("alloc_Li", _a(_D, 6, 6))]
 
 
 class uvms_ctrl_state(C.Structure):
@@ -172,7 +181,7 @@ class uvms_ee_state(C.Structure):
 
 
 STRUCTS = (uvms_body, uvms_joint, uvms_params, uvms_hydro, uvms_chain, uvms_plant_switches,
-           uvms_plant_model, uvms_plant_state, uvms_task, uvms_nominal, uvms_gains, uvms_ctrl,
+           uvms_plant_consts, uvms_plant_model, uvms_plant_state, uvms_task, uvms_nominal, uvms_gains, uvms_ctrl,
            uvms_ctrl_state, uvms_ctrl_input, uvms_ctrl_output, uvms_segment, uvms_traj_planner,
            uvms_ee_options, uvms_ee_planner, uvms_ee_state)
 

@@ -1,6 +1,7 @@
 /*
  * model.c - UVMSPlant: the numpy Plant (uvms_fmu/plant.py) behind FMI, via the C core's
- * uvms_plant_*: RK4 at dt_internal with the inputs held over a communication step, the bounded
+ * uvms_plant_*: RK4 at dt_internal with the inputs held over a communication step (a step that is
+ * not a multiple of dt_internal ends with one shorter RK4 step of the remainder), the bounded
  * Gauss-Markov current advanced after every internal step (as uvms_fmu/simulate.py does), failed
  * thrusters forced to 0, white sensor noise on the measured outputs.
  *
@@ -173,11 +174,18 @@ FmuStatus model_initialize(ModelData *d, ModelCore *c, char *msg, size_t msg_len
 FmuStatus model_step(ModelData *d, ModelCore *c, double t, double dt, char *msg, size_t msg_len)
 {
     const double h = d->dt_internal;
-    double n_sub = round(dt / h);
-    if (n_sub < 1 || fabs(n_sub * h - dt) > 1e-9 * (dt > 1.0 ? dt : 1.0)) {
-        snprintf(msg, msg_len, "communicationStepSize = %.17g s: expected a multiple of the internal "
-                 "step dt_internal = %.17g s", dt, h);
-        return FMU_ERROR;
+    /* dt = n_sub RK4 steps of dt_internal (a multiple within 1e-9 s relative, as Plant.step
+     * sequences take it), else n_sub = floor(dt / h) steps and a last, shorter one of the remainder
+     * h_last (a communication step shortened to the stop time or to an input event) */
+    double r = round(dt / h), h_last = 0.0, n_sub = r;
+    if (!(r >= 1 && fabs(r * h - dt) <= 1e-9 * (dt > 1.0 ? dt : 1.0))) {
+        n_sub = floor(dt / h);
+        h_last = dt - n_sub * h;
+        if (!(h_last > 0.0) || !isfinite(h_last)) {
+            snprintf(msg, msg_len, "communicationStepSize = %.17g s: expected > 0 (dt_internal = %.17g s)",
+                     dt, h);
+            return FMU_ERROR;
+        }
     }
     int payload_changed = d->params.payload_mass != c->pm.p.payload_mass;
     if (payload_changed) { /* tunable: a pick-up or a release */
@@ -196,13 +204,15 @@ FmuStatus model_step(ModelData *d, ModelCore *c, double t, double dt, char *msg,
     const plant_rng rng_saved = c->rng_current;
     double cur_saved[3];
     memcpy(cur_saved, c->cur, sizeof cur_saved);
-    for (long k = 0; k < (long)n_sub; k++) {
+    long n_steps = (long)n_sub + (h_last > 0.0);
+    for (long k = 0; k < n_steps; k++) {
+        double hk = (k < (long)n_sub) ? h : h_last;
         uvms_current_ned(c->cur[0], c->cur[1], c->cur[2], v_c);
-        int rc = uvms_plant_step(&c->pm, &c->x, h, c_cmd, d->u.tau_q, v_c, msg, msg_len);
+        int rc = uvms_plant_step(&c->pm, &c->x, hk, c_cmd, d->u.tau_q, v_c, msg, msg_len);
         if (rc == UVMS_OK) {
             double noise[3], next[3];
             for (int i = 0; i < 3; i++) noise[i] = rng_normal(&c->rng_current);
-            rc = uvms_gauss_markov_step(3, c->cur, mean, d->current.mu, d->current.q, lo, hi, h,
+            rc = uvms_gauss_markov_step(3, c->cur, mean, d->current.mu, d->current.q, lo, hi, hk,
                                         noise, next, msg, msg_len);
             memcpy(c->cur, next, sizeof next);
         }

@@ -76,6 +76,7 @@ int uvms_ctrl_init(const uvms_params *nominal, const uvms_gains *g, int type, do
     c->f_min = nominal->curve_force[0];
     c->f_max = nominal->curve_force[nominal->n_curve - 1];
     for (int i = 0; i < UVMS_MAX_THRUSTERS; i++) c->weights[i] = 1.0;
+    c->alloc_ok = uvms_alloc_factor(UVMS_CT(c->B), nominal->n_thr, c->alloc_Li);
     uvms_ctrl_reset(c, s);
     uvms_msg_ok(msg, msg_len);
     return UVMS_OK;
@@ -86,19 +87,7 @@ static double sign_(double x) { return (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : x);
 /* controllers.sat: sat(x / phi) for phi > 0, sign(x) for phi = 0 */
 static double sat(double x, double phi) { return (phi > 0.0) ? uvms_clip(x / phi, -1.0, 1.0) : sign_(x); }
 
-/* 0 if x[0..n) are all finite, else NaN (or, if the sum overflows, also NaN: the detailed check
- * that follows a nonzero probe then finds nothing) */
-static double finite_probe(const double *x, int n)
-{
-    double s0 = 0.0, s1 = 0.0;
-    int i = 0;
-    for (; i + 1 < n; i += 2) {
-        s0 += x[i];
-        s1 += x[i + 1];
-    }
-    if (i < n) s0 += x[i];
-    return (s0 + s1) * 0.0;
-}
+#define finite_probe uvms_finite_probe
 
 /* y = M x for M = blockdiag(Mv, Mq): the sums of the dense product, without its zero terms */
 static void task_M_vec(const uvms_task_blocks *t, int m, const double *x, double *y)
@@ -115,10 +104,10 @@ static void task_M_vec(const uvms_task_blocks *t, int m, const double *x, double
     }
 }
 
-/* x1 = M^-1 x1, x2 = M^-1 x2 from the factors of M = blockdiag(Mv, Mq) (Cholesky, or LU with
- * pivots piv) */
-static void solve_M(int use_lu, double (*Lv)[6], double (*Lq)[UVMS_MAX_JOINTS], const int *piv, int m, double *x1,
-                    double *x2)
+/* x1 = M^-1 x1, x2 = M^-1 x2 from the factors of M = blockdiag(Mv, Mq): Cholesky (Mv's written out
+ * in cv, Mq's in Lq), or LU with pivots piv (Mv's in Lv) */
+static void solve_M(int use_lu, const uvms_chol6 *cv, double (*Lv)[6], double (*Lq)[UVMS_MAX_JOINTS], const int *piv,
+                    int m, double *x1, double *x2)
 {
     if (use_lu) {
         uvms_lu_solve_s(6, &Lv[0][0], 6, piv, x1);
@@ -126,7 +115,10 @@ static void solve_M(int use_lu, double (*Lv)[6], double (*Lq)[UVMS_MAX_JOINTS], 
         uvms_lu_solve_s(6, &Lv[0][0], 6, piv, x2);
         uvms_lu_solve_s(m, &Lq[0][0], UVMS_MAX_JOINTS, piv + 6, x2 + 6);
     } else {
-        uvms_chol_solve2_s(6, &Lv[0][0], 6, x1, x2);
+        uvms_chol6_fwd(cv, x1);
+        uvms_chol6_bwd(cv, x1);
+        uvms_chol6_fwd(cv, x2);
+        uvms_chol6_bwd(cv, x2);
         uvms_chol_solve2_s(m, &Lq[0][0], UVMS_MAX_JOINTS, x1 + 6, x2 + 6);
     }
 }
@@ -240,7 +232,8 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
         double eff = p->joint[j].effort;
         tau_ba[6 + j] = uvms_clip(tau_b[6 + j], -eff, eff);
     }
-    uvms_allocate(UVMS_CT(c->B), nt, tau_b, c->f_min, c->f_max, st.enabled, c->weights, thrust);
+    uvms_allocate_f(UVMS_CT(c->B), nt, tau_b, c->f_min, c->f_max, st.enabled, c->weights,
+                    c->alloc_ok ? UVMS_C6(c->alloc_Li) : NULL, thrust);
     uvms_commands_from_forces(p, nt, thrust, esc); /* thr.command_from_force(vehicle, f) */
     for (int r6 = 0; r6 < 6; r6++) tau_ba[r6] = uvms_dotn(c->B[r6], thrust, nt); /* alloc.B @ thrust */
     uvms_J_k_inv_tvec(&att, m, tau_ba, tau_app); /* tau_applied = task.J_inv.T @ tau_b_applied */
@@ -248,11 +241,11 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
      * diagonal blocks (M is symmetric positive definite: J^-T M_b J^-1); should a block not
      * factor (not positive definite numerically), by LU as LAPACK's dgesv */
     double Lv[6][6], Lq[UVMS_MAX_JOINTS][UVMS_MAX_JOINTS];
+    uvms_chol6 cv;
     int piv[UVMS_MAX_N], use_lu = 0;
     if (observer) {
-        memcpy(Lv, task.Mv, sizeof Lv);
-        memcpy(Lq, task.Mq, sizeof Lq);
-        if (uvms_chol_factor_s(6, &Lv[0][0], 6) || uvms_chol_factor_s(m, &Lq[0][0], UVMS_MAX_JOINTS)) {
+        for (int i = 0; i < m; i++) memcpy(Lq[i], task.Mq[i], (size_t)m * sizeof(double));
+        if (uvms_chol6_factor(&task.Mv[0][0], 6, &cv) || uvms_chol_factor_s(m, &Lq[0][0], UVMS_MAX_JOINTS)) {
             use_lu = 1;
             memcpy(Lv, task.Mv, sizeof Lv);
             memcpy(Lq, task.Mq, sizeof Lq);
@@ -271,7 +264,7 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
                 x1[i] = tau_app[i] + dh - task.f[i];
                 x2[i] = U[i];
             }
-            solve_M(use_lu, Lv, Lq, piv, m, x1, x2);
+            solve_M(use_lu, &cv, Lv, Lq, piv, m, x1, x2);
             for (int i = 0; i < n; i++)
                 st.rho[i] = st.rho[i] + c->h * (-st.K[i] * x1[i] - g->obs_cross * x2[i]);
         }

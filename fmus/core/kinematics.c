@@ -120,13 +120,21 @@ void uvms_T_theta_dot(double phi, double theta, double phidot, double thetadot, 
     T_theta_dot_sc(cos(phi), sin(phi), cos(theta), sin(theta), tan(theta), phidot, thetadot, T);
 }
 
+/* R_nb and T_Theta from the angles' cosines c and sines s: R bitwise uvms_rot_rpy's (for c, s =
+ * cos, sin of rpy), T uvms_T_theta's up to rounding (tan(theta) as sin(theta) / cos(theta)) */
+void uvms_rot_rpy_T_sc(const double c[3], const double s[3], uvms_mat3 R, uvms_mat3 T)
+{
+    rot_rpy_sc(c[0], s[0], c[1], s[1], c[2], s[2], R);
+    T_theta_sc(c[0], s[0], c[1], s[1] / c[1], T);
+}
+
 void uvms_attitude_of(const double eta[6], uvms_attitude *a)
 {
     a->cphi = cos(eta[3]);
     a->sphi = sin(eta[3]);
     a->cth = cos(eta[4]);
     a->sth = sin(eta[4]);
-    a->tth = tan(eta[4]);
+    a->tth = a->sth / a->cth; /* tan(theta), up to rounding */
     a->cpsi = cos(eta[5]);
     a->spsi = sin(eta[5]);
     rot_rpy_sc(a->cphi, a->sphi, a->cth, a->sth, a->cpsi, a->spsi, a->R);

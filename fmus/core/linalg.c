@@ -170,6 +170,113 @@ void uvms_chol_solve_s(int n, const double *L, int lda, double *b)
     }
 }
 
+int uvms_chol6_factor(const double *A, int lda, uvms_chol6 *c)
+{
+    double (*L)[6] = c->L, *inv = c->inv, d;
+#define A_(i, j) A[(i) * lda + (j)]
+    /* L[i][j] = (A[i][j] - L[i][:j] . L[j][:j]) / L[j][j], L[i][i] = sqrt(A[i][i] - |L[i][:i]|^2) */
+#define OFF(i, j) (L[i][j] = (A_(i, j) - uvms_dot_k(L[i], L[j], j)) * inv[j])
+#define PIVOT(i)                                            \
+    d = A_(i, i) - uvms_dot_k(L[i], L[i], i);               \
+    if (!(d > 0.0)) return UVMS_E_SINGULAR;                 \
+    inv[i] = 1.0 / sqrt(d)
+    PIVOT(0);
+    OFF(1, 0);
+    PIVOT(1);
+    OFF(2, 0); OFF(2, 1);
+    PIVOT(2);
+    OFF(3, 0); OFF(3, 1); OFF(3, 2);
+    PIVOT(3);
+    OFF(4, 0); OFF(4, 1); OFF(4, 2); OFF(4, 3);
+    PIVOT(4);
+    OFF(5, 0); OFF(5, 1); OFF(5, 2); OFF(5, 3); OFF(5, 4);
+    PIVOT(5);
+#undef PIVOT
+#undef OFF
+#undef A_
+    return UVMS_OK;
+}
+
+static inline double dot6(const double *a, const double *b)
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
+}
+
+/* x = A^-1 b for a symmetric positive definite n x n A (row stride UVMS_MAX_N; only the lower
+ * triangle is read, A and b are not modified; x may be b): the Cholesky factor A = L L^T and the two
+ * triangular solves. For n >= 6 by blocks, A = [[A11, .], [A21, A22]] with the leading 6 x 6 A11
+ * (the vehicle's block of a mass matrix):
+ *   A11 = L11 L11^T (uvms_chol6_factor, written out), L21 = A21 L11^-T (row i: L11^-1 A21[i]),
+ *   A22 - L21 L21^T = L22 L22^T (by rows, loops of n - 6),
+ * the same factor as the plain algorithm (uvms_chol_factor_s; its sums in another order, and the
+ * divisions by L[j][j] as products with 1 / L[j][j]: equal up to rounding), so that most of the
+ * work is in the fixed-size, written-out pieces. UVMS_E_SINGULAR if a pivot is not > 0 (not
+ * positive definite, or NaN). */
+int uvms_chol_solve_lower(int n, const double (*A)[UVMS_MAX_N], const double *b, double *x)
+{
+    if (n < 6) { /* the plain algorithm */
+        double L[6][6], inv[6];
+        for (int i = 0; i < n; i++) {
+            for (int j = 0; j < i; j++) {
+                double s = A[i][j];
+                for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
+                L[i][j] = s * inv[j];
+            }
+            double d = A[i][i], s = b[i];
+            for (int k = 0; k < i; k++) {
+                d -= L[i][k] * L[i][k];
+                s -= L[i][k] * x[k];
+            }
+            if (!(d > 0.0)) return UVMS_E_SINGULAR;
+            inv[i] = 1.0 / sqrt(d);
+            x[i] = s * inv[i];
+        }
+        for (int i = n - 1; i >= 0; i--) {
+            double xi = x[i] * inv[i];
+            x[i] = xi;
+            for (int k = 0; k < i; k++) x[k] = x[k] - L[i][k] * xi;
+        }
+        return UVMS_OK;
+    }
+    int m = n - 6;
+    uvms_chol6 c;
+    double L21[UVMS_MAX_N - 6][6], L22[UVMS_MAX_N - 6][UVMS_MAX_N - 6], inv22[UVMS_MAX_N - 6];
+    double y[UVMS_MAX_N];
+    if (uvms_chol6_factor(&A[0][0], UVMS_MAX_N, &c)) return UVMS_E_SINGULAR;
+    for (int k = 0; k < 6; k++) y[k] = b[k];
+    uvms_chol6_fwd(&c, y); /* y1 = L11^-1 b1 */
+    for (int i = 0; i < m; i++) {
+        const double *Ai = A[6 + i];
+        double *l = L21[i], *Li = L22[i];
+        for (int k = 0; k < 6; k++) l[k] = Ai[k];
+        uvms_chol6_fwd(&c, l); /* L21[i] = L11^-1 A21[i] */
+        /* row i of L22 from the Schur complement A22 - L21 L21^T, and y2[i] = (b2[i] - L21[i] . y1 -
+         * L22[i][:i] . y2[:i]) / L22[i][i] */
+        double d = Ai[6 + i] - dot6(l, l), s = b[6 + i] - dot6(l, y);
+        for (int j = 0; j < i; j++) {
+            double t = Ai[6 + j] - dot6(l, L21[j]);
+            for (int k = 0; k < j; k++) t -= Li[k] * L22[j][k];
+            t = t * inv22[j];
+            Li[j] = t;
+            d -= t * t;
+            s -= t * y[6 + j];
+        }
+        if (!(d > 0.0)) return UVMS_E_SINGULAR;
+        inv22[i] = 1.0 / sqrt(d);
+        y[6 + i] = s * inv22[i];
+    }
+    /* x2 = L22^-T y2 (by columns of L22^T), y1 -= L21^T x2, x1 = L11^-T y1 */
+    for (int i = m - 1; i >= 0; i--) {
+        double xi = y[6 + i] * inv22[i];
+        y[6 + i] = xi;
+        for (int k = 0; k < i; k++) y[6 + k] = y[6 + k] - L22[i][k] * xi;
+        for (int k = 0; k < 6; k++) y[k] = y[k] - L21[i][k] * xi;
+    }
+    uvms_chol6_bwd(&c, y);
+    for (int k = 0; k < n; k++) x[k] = y[k];
+    return UVMS_OK;
+}
+
 /* ------------------------------------------------------------------ Jacobi */
 /* Cyclic Jacobi with the threshold strategy (Rutishauser): rotations annihilate a[p][q] row by
  * row; in the first three sweeps only elements above a threshold are rotated; after the fourth an

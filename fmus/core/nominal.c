@@ -8,8 +8,9 @@
  * Jv^-1 = blockdiag(R^T, T_Theta^-1): the 6 x 6 vehicle block takes 3 x 3 block products, the arm
  * block is M_q itself, and the products with J, J^-1 are 3 x 3 blocks (uvms_J_k_vec etc.: the
  * dense (6+m)^2 products' sums without their exact-zero terms, bitwise the same). Only the vehicle
- * block of M (symmetric by construction instead of 0.5 (M + M^T)), the CRBA (rigidbody.c) and the
- * hydrostatics (down vector carried along the chain) differ from nominal.py in rounding.
+ * block of M (symmetric by construction instead of 0.5 (M + M^T)), tan(theta) (as sin / cos) and
+ * the rigid-body terms (M_b, h_b and G_b by plant.c's uvms_body_terms: CRBA and RNEA in the
+ * vehicle frame, one pass) differ from nominal.py in rounding.
  */
 #include <math.h>
 #include <string.h>
@@ -23,44 +24,39 @@ int uvms_nominal_init(const uvms_params *p, uvms_nominal *nm, char *msg, size_t 
     memset(nm, 0, sizeof *nm);
     nm->p = *p;
     uvms_chain_build(p, &nm->chain);
+    uvms_plant_consts_build(p, &nm->chain, &nm->k);
     return UVMS_OK;
 }
 
 /* NominalModel.body_sum: M_b = blockdiag(Mv, Mq) (Mv: 6 x 6, Mq: m x m, row stride
- * UVMS_MAX_JOINTS), h = C_b zeta + D_b zeta + G_b + F_b, G_b */
+ * UVMS_MAX_JOINTS), h = C_b zeta + D_b zeta + G_b + F_b, G_b (with want_G).
+ * body_sum's terms are the plant's (plant.c uvms_body_terms, the vehicle-frame CRBA and RNEA) with
+ * weight and buoyancy, the vehicle's damping and added mass and the joint friction, without link
+ * drag and without a current: M_b is the diagonal blocks of that M(q) + M_A (+ armature), h is
+ * rnea(nu, qd, f_ext = hydrostatics) + cross_force(nu, M_A nu) + (D_l + D_q |nu|) nu (+ friction
+ * qd), and G_b the same evaluation with only the hydrostatics at rest (rnea(0, 0, w): the forces
+ * of the wrenches alone); equal to rigidbody.py's crba and rnea up to rounding. */
 static void body_sum(const uvms_nominal *nm, const uvms_attitude *att, const double *q, const double *nu,
                      const double *qd, double (*Mv)[6], double (*Mq)[UVMS_MAX_JOINTS], double *h, double *G_b,
                      int want_G)
 {
+    static const double zero[UVMS_MAX_N] = {0.0};
     const uvms_chain *ch = &nm->chain;
-    const uvms_params *p = &nm->p;
     int m = ch->m;
-    uvms_tf tf;
-    double w[UVMS_MAX_JOINTS + 1][6];
-    uvms_joint_transforms(ch, q, &tf);
-    /* M_rb = crba(ch, q, tf); M_b[0:6, 0:6] = M_rb[0:6, 0:6] + M_A; M_b[6:, 6:] = M_rb[6:, 6:] + diag(armature) */
-    uvms_crba_blocks(ch, &tf, Mv, Mq);
-    for (int i = 0; i < 6; i++) Mv[i][i] = Mv[i][i] + p->added_mass[i];
-    for (int i = 0; i < m; i++) Mq[i][i] = Mq[i][i] + ch->armature[i];
-    /* w = hydrostatic_wrenches(ch, rot_rpy(eta[3:6]), body_poses(ch, q, tf), g, rho) */
-    uvms_hydrostatic_wrenches_tf(ch, att->R, &tf, p->g, p->rho, w);
-    if (want_G) {
-        /* G_b = rnea(ch, q, 0, 0, 0, 0, w, tf) */
-        uvms_rnea_static(ch, &tf, w, G_b);
-        /* h = rnea(ch, q, nu, qd, 0, 0, None, tf) + G_b */
-        uvms_rnea_bias(ch, &tf, nu, qd, NULL, h);
-        for (int i = 0; i < 6 + m; i++) h[i] = h[i] + G_b[i];
-    } else {
-        /* the same sum in one pass: rnea(ch, q, nu, qd, 0, 0, w, tf) */
-        uvms_rnea_bias(ch, &tf, nu, qd, w, h);
+    double cq[UVMS_MAX_JOINTS], sq[UVMS_MAX_JOINTS], M[UVMS_MAX_N][UVMS_MAX_N];
+    for (int j = 0; j < m; j++) {
+        cq[j] = cos(q[j]);
+        sq[j] = sin(q[j]);
     }
-    /* h[0:6] += cross_force(nu, M_A @ nu) + (D_l + D_q |nu|) nu; h[6:] += friction qd */
-    double a[6], cf[6];
-    for (int k = 0; k < 6; k++) a[k] = p->added_mass[k] * nu[k];
-    uvms_cross_force(nu, a, cf);
-    for (int k = 0; k < 6; k++)
-        h[k] = h[k] + (cf[k] + (p->linear_damping[k] + p->quadratic_damping[k] * fabs(nu[k])) * nu[k]);
-    for (int j = 0; j < m; j++) h[6 + j] = h[6 + j] + ch->friction[j] * qd[j];
+    uvms_body_terms(&nm->p, ch, &nm->k, UVMS_TERM_HYDROSTATICS | UVMS_TERM_DAMPING | UVMS_TERM_ADDED_MASS,
+                    UVMS_C3(att->R), cq, sq, nu, qd, zero, M, h);
+    for (int i = 0; i < 6; i++) /* (M: lower triangle) */
+        for (int j = 0; j <= i; j++) Mv[i][j] = Mv[j][i] = M[i][j];
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j <= i; j++) Mq[i][j] = Mq[j][i] = M[6 + i][6 + j];
+    if (want_G)
+        uvms_body_terms(&nm->p, ch, &nm->k, UVMS_TERM_HYDROSTATICS, UVMS_C3(att->R), cq, sq, zero, zero, zero,
+                        NULL, G_b);
 }
 
 void uvms_nominal_task_blocks(const uvms_nominal *nm, const double *xi, const double *xidot,

@@ -248,6 +248,7 @@ size_t uvms_sizeof(const char *type_name)
         {"uvms_hydro", sizeof(uvms_hydro)},
         {"uvms_chain", sizeof(uvms_chain)},
         {"uvms_plant_switches", sizeof(uvms_plant_switches)},
+        {"uvms_plant_consts", sizeof(uvms_plant_consts)},
         {"uvms_plant_model", sizeof(uvms_plant_model)},
         {"uvms_plant_state", sizeof(uvms_plant_state)},
         {"uvms_task", sizeof(uvms_task)},

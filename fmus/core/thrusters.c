@@ -7,8 +7,8 @@
 
 #include "uvms_internal.h"
 
-#define PWM_CENTER 1500.0
-#define PWM_SPAN 400.0
+#define PWM_CENTER UVMS_PWM_CENTER
+#define PWM_SPAN UVMS_PWM_SPAN
 
 void uvms_allocation_matrix(const uvms_params *p, double B[6][UVMS_MAX_THRUSTERS])
 {
@@ -41,6 +41,42 @@ double uvms_interp(double x, const double *xp, const double *fp, int n)
         if (isnan(r) && fp[j] == fp[j + 1]) r = fp[j];
     }
     return r;
+}
+
+/* uvms_interp with the segment slopes precomputed, slope[j] = (fp[j + 1] - fp[j]) / (xp[j + 1] -
+ * xp[j]) (the very quotient uvms_interp computes, so the result is bitwise uvms_interp's), and the
+ * search for the largest j with xp[j] <= x started at *seg (the previous call's segment, updated):
+ * for a slowly varying x (the RK4 stages of one thruster) it ends after one comparison each way */
+double uvms_interp_seg(double x, const double *xp, const double *fp, const double *slope, int n, int *seg)
+{
+    if (isnan(x)) return x;
+    if (x > xp[n - 1]) return fp[n - 1];
+    if (x < xp[0]) return fp[0];
+    int j = (*seg >= 0 && *seg < n) ? *seg : 0;
+    while (j + 1 < n && xp[j + 1] <= x) j++;
+    while (j > 0 && xp[j] > x) j--; /* (xp strictly increasing: j is then the largest) */
+    *seg = j;
+    if (j == n - 1) return fp[n - 1];
+    if (xp[j] == x) return fp[j];
+    double r = slope[j] * (x - xp[j]) + fp[j];
+    if (isnan(r)) {
+        r = slope[j] * (x - xp[j + 1]) + fp[j + 1];
+        if (isnan(r) && fp[j] == fp[j + 1]) r = fp[j];
+    }
+    return r;
+}
+
+void uvms_curve_slopes(const uvms_params *p, double *slope)
+{
+    for (int j = 0; j + 1 < p->n_curve; j++)
+        slope[j] = (p->curve_force[j + 1] - p->curve_force[j]) / (p->curve_pwm[j + 1] - p->curve_pwm[j]);
+}
+
+double uvms_force_from_command_seg(const uvms_params *p, const double *slope, double c, int *seg)
+{
+    double cc = uvms_clip(c, -1.0, 1.0);
+    double pwm = PWM_CENTER + PWM_SPAN * cc;
+    return uvms_interp_seg(pwm, p->curve_pwm, p->curve_force, slope, p->n_curve, seg);
 }
 
 double uvms_force_from_command(const uvms_params *p, double c)
@@ -109,11 +145,11 @@ void uvms_commands_from_forces(const uvms_params *p, int n, const double *f, dou
  * over the passes), and another solver there would move the forces by up to ~1e-12. */
 #define SPD_COND_MAX 1e3
 
-/* y = S^-1 b for the symmetric n x n S (n <= 6, upper triangle read) if S passes the certificate;
- * returns 0 (y untouched) otherwise */
-static int spd_solve_certified(int n, const double (*S)[6], const double *b, double *y)
+/* Li = L^-1 for the symmetric n x n S = L L^T (n <= 6, upper triangle read) if S passes the
+ * certificate; returns 0 otherwise */
+static int spd_inverse_factor_certified(int n, const double (*S)[6], double (*Li)[6])
 {
-    double L[6][6], Li[6][6], z[6], tr = 0.0, tr_inv = 0.0;
+    double L[6][6], tr = 0.0, tr_inv = 0.0;
     for (int j = 0; j < n; j++) { /* S = L L^T (lower triangle of L) */
         double d = S[j][j];
         for (int k = 0; k < j; k++) d -= L[j][k] * L[j][k];
@@ -134,29 +170,30 @@ static int spd_solve_certified(int n, const double (*S)[6], const double *b, dou
             Li[i][j] = -s * Li[i][i];
         }
     }
-    for (int i = 0; i < n; i++) { /* trace(S^-1) = |L^-1|_F^2; z = L^-1 b */
+    for (int i = 0; i < n; i++) /* trace(S^-1) = |L^-1|_F^2 */
+        for (int k = 0; k <= i; k++) tr_inv += Li[i][k] * Li[i][k];
+    return tr * tr_inv <= SPD_COND_MAX;
+}
+
+/* y = S^-1 b = L^-T (L^-1 b) from spd_inverse_factor_certified's Li */
+static void spd_apply(int n, const double (*Li)[6], const double *b, double *y)
+{
+    double z[6];
+    for (int i = 0; i < n; i++) { /* z = L^-1 b */
         double s = 0.0;
-        for (int k = 0; k <= i; k++) {
-            tr_inv += Li[i][k] * Li[i][k];
-            s += Li[i][k] * b[k];
-        }
+        for (int k = 0; k <= i; k++) s += Li[i][k] * b[k];
         z[i] = s;
     }
-    if (!(tr * tr_inv <= SPD_COND_MAX)) return 0;
     for (int i = 0; i < n; i++) { /* y = L^-T z */
         double s = 0.0;
         for (int k = i; k < n; k++) s += Li[k][i] * z[k];
         y[i] = s;
     }
-    return 1;
 }
 
-/* uf (nf) of one pass; Bf: B's free columns (6 x nf), w_inv their inverse weights (unit: all 1) */
-static void allocate_pass(const double (*Bf)[UVMS_MAX_THRUSTERS], int nf, const double *w_inv, int unit,
-                          const double tau_r[6], double *uf)
+/* A = (Bf * w_inv) @ Bf.T: the upper triangle (all that is read), mirrored */
+static void alloc_gram(const double (*Bf)[UVMS_MAX_THRUSTERS], int nf, const double *w_inv, int unit, double (*A)[6])
 {
-    double A[6][6], y[6];
-    /* A = (Bf * w_inv) @ Bf.T: the upper triangle (all that is read), mirrored */
     double Bw[6][UVMS_MAX_THRUSTERS];
     const double (*Bl)[UVMS_MAX_THRUSTERS] = Bf;
     if (!unit) {
@@ -166,14 +203,37 @@ static void allocate_pass(const double (*Bf)[UVMS_MAX_THRUSTERS], int nf, const 
     }
     for (int r = 0; r < 6; r++)
         for (int c = r; c < 6; c++) A[r][c] = A[c][r] = uvms_dotn(Bl[r], Bf[c], nf);
-    /* y = _sym_pinv(A) @ tau_r */
-    if (nf < 6 || !spd_solve_certified(6, UVMS_C6(A), tau_r, y)) {
-        double P[6][6];
-        uvms_sym_pinv(6, A, P);
-        for (int r = 0; r < 6; r++) {
-            double s = 0.0;
-            for (int c = 0; c < 6; c++) s += P[r][c] * tau_r[c];
-            y[r] = s;
+}
+
+int uvms_alloc_factor(const double B[6][UVMS_MAX_THRUSTERS], int n, double Li[6][6])
+{
+    double A[6][6];
+    if (n < 6) return 0;
+    alloc_gram(B, n, NULL, 1, A);
+    return spd_inverse_factor_certified(6, UVMS_C6(A), Li);
+}
+
+/* uf (nf) of one pass; Bf: B's free columns (6 x nf), w_inv their inverse weights (unit: all 1);
+ * Li: NULL, or the certified factor of this pass's A (uvms_alloc_factor) */
+static void allocate_pass(const double (*Bf)[UVMS_MAX_THRUSTERS], int nf, const double *w_inv, int unit,
+                          const double (*Li)[6], const double tau_r[6], double *uf)
+{
+    double A[6][6], y[6], Lf[6][6];
+    if (Li) {
+        spd_apply(6, Li, tau_r, y);
+    } else {
+        alloc_gram(Bf, nf, w_inv, unit, A);
+        /* y = _sym_pinv(A) @ tau_r */
+        if (nf >= 6 && spd_inverse_factor_certified(6, UVMS_C6(A), Lf)) {
+            spd_apply(6, UVMS_C6(Lf), tau_r, y);
+        } else {
+            double P[6][6];
+            uvms_sym_pinv(6, A, P);
+            for (int r = 0; r < 6; r++) {
+                double s = 0.0;
+                for (int c = 0; c < 6; c++) s += P[r][c] * tau_r[c];
+                y[r] = s;
+            }
         }
     }
     /* uf = w_inv * (Bf.T @ y) */
@@ -186,6 +246,12 @@ static void allocate_pass(const double (*Bf)[UVMS_MAX_THRUSTERS], int nf, const 
 
 void uvms_allocate(const double B[6][UVMS_MAX_THRUSTERS], int n, const double tau[6], double f_min,
                    double f_max, const int *enabled, const double *weights, double *u)
+{
+    uvms_allocate_f(B, n, tau, f_min, f_max, enabled, weights, NULL, u);
+}
+
+void uvms_allocate_f(const double B[6][UVMS_MAX_THRUSTERS], int n, const double tau[6], double f_min,
+                     double f_max, const int *enabled, const double *weights, const double (*Li)[6], double *u)
 {
     int free_[UVMS_MAX_THRUSTERS], idx[UVMS_MAX_THRUSTERS];
     double tau_r[6], w_inv[UVMS_MAX_THRUSTERS], uf[UVMS_MAX_THRUSTERS], excess[UVMS_MAX_THRUSTERS];
@@ -214,7 +280,8 @@ void uvms_allocate(const double B[6][UVMS_MAX_THRUSTERS], int n, const double ta
                 for (int j = 0; j < nf; j++) Bs[r][j] = B[r][idx[j]];
             Bf = UVMS_CT(Bs);
         }
-        allocate_pass(Bf, nf, w_inv, unit, tau_r, uf);
+        /* every thruster free with unit weights: A = B B^T, whose factor Li may be given */
+        allocate_pass(Bf, nf, w_inv, unit, (Li && nf == n && unit) ? Li : NULL, tau_r, uf);
         double worst = -INFINITY;
         for (int j = 0; j < nf; j++) {
             double e1 = uf[j] - f_max, e2 = f_min - uf[j];

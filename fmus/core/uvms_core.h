@@ -141,11 +141,34 @@ typedef struct {
     int damping, hydrostatics, added_mass; /* PlantSwitches, 1 = on */
 } uvms_plant_switches;
 
+/* Constants of every evaluation of the plant's dynamics, derived from p and the chain by
+ * uvms_plant_init (plant.c uses them; nothing else needs to fill them). Link b = 1..m is the child of
+ * joint i = b - 1; body 0 is the vehicle with the arm's base. The link quantities are expressed in
+ * the link's joint frame: the link frame turned by P_i (orthonormal, P_i e_z = axis[i]) so that
+ * the joint turns about its z axis (for the coordinate axes P_i is a signed permutation: exact). */
+typedef struct {
+    /* joint i in the parent's joint frame: the child's joint frame is at Fd[i] Rz(q), pd[i]
+     * (Fd = P_(i-1)^T fixed_R P_i, pd = P_(i-1)^T fixed_p, P_(-1) = 1) */
+    double Fd[UVMS_MAX_JOINTS][3][3], pd[UVMS_MAX_JOINTS][3];
+    /* link b's spatial inertia at its origin (payload included), chain.inertia[b] =
+     * [[lm 1, S(h)^T], [S(h), I]] with h = P lh, I = P lI P^T: mass, first moment m c, rotational
+     * inertia about the origin */
+    double lm[UVMS_MAX_JOINTS + 1], lh[UVMS_MAX_JOINTS + 1][3], lI[UVMS_MAX_JOINTS + 1][3][3];
+    /* link b's Morison drag: segment midpoint, unit direction, -0.5 rho cd diameter length */
+    double mid[UVMS_MAX_JOINTS + 1][3], u[UVMS_MAX_JOINTS + 1][3], kd[UVMS_MAX_JOINTS + 1];
+    /* body b's weight and buoyancy for the unit vector d (NED down in its frame): [kf d; rh x d],
+     * kf = sum g (mass - rho volume), rh = sum g (mass com - rho volume cob) */
+    double kf[UVMS_MAX_JOINTS + 1], rh[UVMS_MAX_JOINTS + 1][3];
+    /* thrust curve: slope of segment j, (force[j + 1] - force[j]) / (pwm[j + 1] - pwm[j]) */
+    double slope[UVMS_MAX_CURVE];
+} uvms_plant_consts;
+
 typedef struct {
     uvms_params p;
     uvms_plant_switches sw;
     uvms_chain chain;
     double B[6][UVMS_MAX_THRUSTERS];
+    uvms_plant_consts k; /* derived from p and chain */
 } uvms_plant_model;
 
 typedef struct {
@@ -181,6 +204,7 @@ typedef struct {
 typedef struct {
     uvms_params p;
     uvms_chain chain;
+    uvms_plant_consts k; /* derived from p and chain (the model's terms are the plant's) */
 } uvms_nominal;
 
 UVMS_API int uvms_nominal_init(const uvms_params *p, uvms_nominal *nm, char *msg, size_t msg_len);
@@ -207,6 +231,10 @@ typedef struct {
     double B[6][UVMS_MAX_THRUSTERS];
     double f_min, f_max;
     double weights[UVMS_MAX_THRUSTERS]; /* allocator cost weights (Allocator.weights), init: 1 */
+    /* derived from B at init: the allocator's factor for every thruster enabled with unit weights
+     * (thrusters.c uvms_alloc_factor; alloc_ok = 0: not usable) */
+    int alloc_ok;
+    double alloc_Li[6][6];
 } uvms_ctrl;
 
 typedef struct { /* everything that evolves: copying it saves the controller's state */

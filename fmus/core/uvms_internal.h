@@ -40,6 +40,19 @@ static inline double uvms_clip(double x, double lo, double hi) /* np.clip: min(m
     double v = (x < lo) ? lo : x;
     return (v > hi) ? hi : v;
 }
+/* 0 if x[0..n) are all finite, else NaN (or, if the sum overflows, also NaN: the detailed check
+ * (uvms_check_finite) that follows a nonzero probe then finds nothing); one add per value */
+static inline double uvms_finite_probe(const double *x, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i = 0;
+    for (; i + 1 < n; i += 2) {
+        s0 += x[i];
+        s1 += x[i + 1];
+    }
+    if (i < n) s0 += x[i];
+    return (s0 + s1) * 0.0;
+}
 
 /* ------------------------------------------------------------------ linalg.c */
 /* LU with partial pivoting in place (stride UVMS_MAX_N), as LAPACK dgetrf */
@@ -53,6 +66,59 @@ void uvms_lu_solve_s(int n, const double *LU, int lda, const int *piv, double *b
 int uvms_chol_factor_s(int n, double *A, int lda);
 void uvms_chol_solve2_s(int n, const double *L, int lda, double *b1, double *b2);
 void uvms_chol_solve_s(int n, const double *L, int lda, double *b);
+/* x = A^-1 b by Cholesky for a symmetric positive definite A (lower triangle read, stride
+ * UVMS_MAX_N; A, b unchanged, x may be b); UVMS_E_SINGULAR if A does not factor */
+int uvms_chol_solve_lower(int n, const double (*A)[UVMS_MAX_N], const double *b, double *x);
+
+/* The Cholesky factor of a 6 x 6 block, A = L L^T, written out (no loops: -O2 does not unroll
+ * the small triangular loops, and their overhead is most of the cost at this size). */
+typedef struct {
+    double L[6][6];  /* lower triangle below the diagonal (the diagonal is not stored) */
+    double inv[6];   /* 1 / L[i][i] */
+} uvms_chol6;
+/* A: lower triangle of the 6 x 6 block at A[i * lda + j]; UVMS_E_SINGULAR if a pivot is not > 0 */
+int uvms_chol6_factor(const double *A, int lda, uvms_chol6 *c);
+
+/* a[0..k) . b[0..k) summed in order, k = 0..5 (a constant k folds the switch away) */
+static inline double uvms_dot_k(const double *a, const double *b, int k)
+{
+    switch (k) {
+    case 1: return a[0] * b[0];
+    case 2: return a[0] * b[0] + a[1] * b[1];
+    case 3: return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    case 4: return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+    case 5: return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4];
+    default: return 0.0;
+    }
+}
+
+/* b = L^-1 b (forward substitution) */
+static inline void uvms_chol6_fwd(const uvms_chol6 *c, double b[6])
+{
+    const double (*L)[6] = UVMS_C6(c->L);
+    const double *inv = c->inv;
+    double x0 = b[0] * inv[0];
+    double x1 = (b[1] - L[1][0] * x0) * inv[1];
+    double x2 = (b[2] - (L[2][0] * x0 + L[2][1] * x1)) * inv[2];
+    double x3 = (b[3] - (L[3][0] * x0 + L[3][1] * x1 + L[3][2] * x2)) * inv[3];
+    double x4 = (b[4] - (L[4][0] * x0 + L[4][1] * x1 + L[4][2] * x2 + L[4][3] * x3)) * inv[4];
+    double x5 = (b[5] - (L[5][0] * x0 + L[5][1] * x1 + L[5][2] * x2 + L[5][3] * x3 + L[5][4] * x4)) * inv[5];
+    b[0] = x0; b[1] = x1; b[2] = x2; b[3] = x3; b[4] = x4; b[5] = x5;
+}
+
+/* b = L^-T b (back substitution) */
+static inline void uvms_chol6_bwd(const uvms_chol6 *c, double b[6])
+{
+    const double (*L)[6] = UVMS_C6(c->L);
+    const double *inv = c->inv;
+    double x5 = b[5] * inv[5];
+    double x4 = (b[4] - L[5][4] * x5) * inv[4];
+    double x3 = (b[3] - (L[4][3] * x4 + L[5][3] * x5)) * inv[3];
+    double x2 = (b[2] - (L[3][2] * x3 + L[4][2] * x4 + L[5][2] * x5)) * inv[2];
+    double x1 = (b[1] - (L[2][1] * x2 + L[3][1] * x3 + L[4][1] * x4 + L[5][1] * x5)) * inv[1];
+    double x0 = (b[0] - (L[1][0] * x1 + L[2][0] * x2 + L[3][0] * x3 + L[4][0] * x4 + L[5][0] * x5)) * inv[0];
+    b[0] = x0; b[1] = x1; b[2] = x2; b[3] = x3; b[4] = x4; b[5] = x5;
+}
 /* Eigen-decomposition of a symmetric n x n (n <= 6) matrix by cyclic Jacobi: A = V diag(w) V^T.
  * Only the upper triangle of A is read. */
 void uvms_jacobi_eig_(int n, const double (*A)[6], double *w, double (*V)[6]);
@@ -176,6 +242,9 @@ void uvms_rot_z(double a, uvms_mat3 R);
 void uvms_rot_rpy(const double rpy[3], uvms_mat3 R);
 void uvms_rot_axis(const double axis[3], double angle, uvms_mat3 R);
 void uvms_T_theta(double phi, double theta, uvms_mat3 T);
+/* R = uvms_rot_rpy(rpy) (bitwise) and T = uvms_T_theta(rpy[0], rpy[1]) (up to rounding: tan as
+ * sin / cos) from c = cos(rpy), s = sin(rpy) */
+void uvms_rot_rpy_T_sc(const double c[3], const double s[3], uvms_mat3 R, uvms_mat3 T);
 void uvms_T_theta_inv(double phi, double theta, uvms_mat3 T);
 void uvms_T_theta_dot(double phi, double theta, double phidot, double thetadot, uvms_mat3 T);
 /* blockdiag(R_nb, T_Theta, I_m) etc. into n x n (stride UVMS_MAX_N); no pitch check here */
@@ -184,8 +253,9 @@ void uvms_J_k_inv(const double eta[6], int m, double (*J)[UVMS_MAX_N]);
 void uvms_J_k_dot(const double eta[6], const double *zeta, int m, double (*J)[UVMS_MAX_N]);
 double uvms_wrap_angle(double a); /* (a + pi) % (2 pi) - pi with numpy's float remainder */
 /* The attitude's trigonometry, computed once per state: R_nb = rot_rpy(Theta), T_Theta and its
- * inverse, i.e. J_k = blockdiag(R, T, I_m) and J_k^-1 = blockdiag(R^T, Ti, I_m) (bitwise the values
- * uvms_rot_rpy, uvms_T_theta, uvms_T_theta_inv give) */
+ * inverse, i.e. J_k = blockdiag(R, T, I_m) and J_k^-1 = blockdiag(R^T, Ti, I_m) (R and Ti bitwise
+ * the values uvms_rot_rpy and uvms_T_theta_inv give; T uvms_T_theta's up to rounding: tan(theta)
+ * as sin(theta) / cos(theta)) */
 typedef struct {
     double cphi, sphi, cth, sth, tth, cpsi, spsi;
     uvms_mat3 R, T, Ti;
@@ -244,6 +314,20 @@ void uvms_rnea_bias_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, 
                      const double (*f_ext)[6], double *tau);
 #define uvms_rnea_bias(ch, tf, nu, qd, f_ext, tau) uvms_rnea_bias_((ch), (tf), (nu), (qd), UVMS_C6(f_ext), (tau))
 
+/* ------------------------------------------------------------------ plant.c */
+/* the constants of uvms_body_terms (uvms_plant_model.k) from p and its chain */
+void uvms_plant_consts_build(const uvms_params *p, const uvms_chain *ch, uvms_plant_consts *k);
+/* uvms_body_terms' terms: weight and buoyancy, the links' Morison drag, the vehicle's damping and
+ * the joints' friction, the vehicle's added mass (Coriolis and current terms; M_A in M) */
+enum { UVMS_TERM_HYDROSTATICS = 1, UVMS_TERM_DRAG = 2, UVMS_TERM_DAMPING = 4, UVMS_TERM_ADDED_MASS = 8 };
+/* The plant's bias h (6 + m; PlantModel.bias with the terms chosen, the current v_c constant in NED)
+ * and, with M not NULL, its mass matrix M(q) (+ M_A with UVMS_TERM_ADDED_MASS, + diag(armature)),
+ * lower triangle only (stride UVMS_MAX_N), in one pass with every spatial quantity in the vehicle
+ * frame; R_nb = rot_rpy(Theta), cq, sq: cos and sin of the joint angles */
+void uvms_body_terms(const uvms_params *p, const uvms_chain *ch, const uvms_plant_consts *k, int terms,
+                     const double (*R_nb)[3], const double *cq, const double *sq, const double *nu, const double *qd,
+                     const double v_c[3], double (*M)[UVMS_MAX_N], double *h);
+
 /* ------------------------------------------------------------------ nominal.c */
 /* NominalModel.task in blocks: M = blockdiag(Mv, Mq) (exactly: M_b and J_k are block diagonal) */
 typedef struct {
@@ -258,7 +342,25 @@ void uvms_nominal_task_blocks(const uvms_nominal *nm, const double *xi, const do
                               const uvms_attitude *att, int want_G, uvms_task_blocks *t);
 
 /* ------------------------------------------------------------------ thrusters.c */
+/* the ESC command's PWM: PWM_CENTER + PWM_SPAN clip(c, -1, 1) (thrusters.py) */
+#define UVMS_PWM_CENTER 1500.0
+#define UVMS_PWM_SPAN 400.0
 double uvms_interp(double x, const double *xp, const double *fp, int n); /* np.interp */
+/* uvms_interp with precomputed segment slopes and the search started at *seg (updated; bitwise
+ * uvms_interp's value) */
+double uvms_interp_seg(double x, const double *xp, const double *fp, const double *slope, int n, int *seg);
+/* slope[j] of p's thrust curve, j < n_curve - 1 (uvms_plant_consts.slope) */
+void uvms_curve_slopes(const uvms_params *p, double *slope);
+/* uvms_force_from_command by uvms_interp_seg (bitwise the same force) */
+double uvms_force_from_command_seg(const uvms_params *p, const double *slope, double c, int *seg);
+/* The allocator's first pass with every one of the n thrusters free and unit weights has
+ * A = B B^T: Li = L^-1 of its Cholesky factor, and 1 if A passes the certificate that lets the
+ * pass use it (0: the pass takes the eigen-decomposition; Li unusable) */
+int uvms_alloc_factor(const double B[6][UVMS_MAX_THRUSTERS], int n, double Li[6][6]);
+/* uvms_allocate with Li = uvms_alloc_factor(B, n) for that pass (NULL: computed in the pass, as
+ * uvms_allocate does); bitwise uvms_allocate's result */
+void uvms_allocate_f(const double B[6][UVMS_MAX_THRUSTERS], int n, const double tau[6], double f_min,
+                     double f_max, const int *enabled, const double *weights, const double (*Li)[6], double *u);
 /* c[i] = uvms_command_from_force(p, f[i]), i < n */
 void uvms_commands_from_forces(const uvms_params *p, int n, const double *f, double *c);
 

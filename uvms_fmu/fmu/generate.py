@@ -73,6 +73,13 @@ def _default_experiment(t: FMUTable) -> str:
     return f"  <DefaultExperiment{_a(startTime='0.0', stopTime=repr(t.default_stop), stepSize=repr(t.default_step))}/>"
 
 
+def _variable_step(t: FMUTable) -> str:
+    """canHandleVariableCommunicationStepSize: the controller is a sampled-data law of period h (a
+    doStep must be a multiple of h), so it declares 'false' and masters keep its step fixed; the
+    plant takes a shorter last RK4 step and the planner's trajectory mode any step: 'true'."""
+    return "false" if t.model_identifier == "UVMSController" else "true"
+
+
 def model_description(t: FMUTable, fmi_version: int, sources: list[str] = ()) -> str:
     if fmi_version == 2:
         return _md2(t, sources)
@@ -84,7 +91,7 @@ def model_description(t: FMUTable, fmi_version: int, sources: list[str] = ()) ->
 def _md2(t: FMUTable, sources) -> str:
     L = ['<?xml version="1.0" encoding="UTF-8"?>']
     L.append(f"<fmiModelDescription{_a(fmiVersion='2.0', modelName=t.model_identifier, guid=t.token, description=t.description, generationTool=GENERATION_TOOL, variableNamingConvention='structured', numberOfEventIndicators='0')}>")
-    L.append(f"  <CoSimulation{_a(modelIdentifier=t.model_identifier, canHandleVariableCommunicationStepSize='true', canInterpolateInputs='false', maxOutputDerivativeOrder='0', canRunAsynchronuously='false', canBeInstantiatedOnlyOncePerProcess='false', canNotUseMemoryManagementFunctions='true', canGetAndSetFMUstate='true', canSerializeFMUstate='true', providesDirectionalDerivative='false')}>")
+    L.append(f"  <CoSimulation{_a(modelIdentifier=t.model_identifier, canHandleVariableCommunicationStepSize=_variable_step(t), canInterpolateInputs='false', maxOutputDerivativeOrder='0', canRunAsynchronuously='false', canBeInstantiatedOnlyOncePerProcess='false', canNotUseMemoryManagementFunctions='true', canGetAndSetFMUstate='true', canSerializeFMUstate='true', providesDirectionalDerivative='false')}>")
     if sources:
         L.append("    <SourceFiles>")
         L += [f"      <File{_a(name=s)}/>" for s in sources]
@@ -124,7 +131,7 @@ _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 def _md3(t: FMUTable) -> str:
     L = ['<?xml version="1.0" encoding="UTF-8"?>']
     L.append(f"<fmiModelDescription{_a(fmiVersion='3.0', modelName=t.model_identifier, instantiationToken=t.token, description=t.description, generationTool=GENERATION_TOOL, variableNamingConvention='structured')}>")
-    L.append(f"  <CoSimulation{_a(modelIdentifier=t.model_identifier, canHandleVariableCommunicationStepSize='true', canGetAndSetFMUState='true', canSerializeFMUState='true', providesDirectionalDerivatives='false', providesAdjointDerivatives='false', canBeInstantiatedOnlyOncePerProcess='false', maxOutputDerivativeOrder='0', hasEventMode='false', providesIntermediateUpdate='false', canReturnEarlyAfterIntermediateUpdate='false')}/>")
+    L.append(f"  <CoSimulation{_a(modelIdentifier=t.model_identifier, canHandleVariableCommunicationStepSize=_variable_step(t), canGetAndSetFMUState='true', canSerializeFMUState='true', providesDirectionalDerivatives='false', providesAdjointDerivatives='false', canBeInstantiatedOnlyOncePerProcess='false', maxOutputDerivativeOrder='0', hasEventMode='false', providesIntermediateUpdate='false', canReturnEarlyAfterIntermediateUpdate='false')}/>")
     L += _units_xml(t)
     L += _log_categories_xml()
     L.append(_default_experiment(t))
