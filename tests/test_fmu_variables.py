@@ -165,7 +165,16 @@ def test_c_header_has_a_macro_per_variable_and_a_plain_struct(all_tables):
             assert f"#define {v.c_macro} {v.vr}\n" in h
         assert "*" not in h.split("typedef struct {")[1].split("} ModelData;")[0]  # no pointers
         c = generate.model_vars_c(t)
-        assert c.count("offsetof(ModelData,") == len(t.variables)
+        table = c.split("const FmuVar fmu_vars[N_VARIABLES] = {")[1].split("};")[0]
+        assert table.count("offsetof(ModelData,") == len(t.variables)
+        # the finiteness checks' lists: the Real inputs / outputs, by value reference and by offset
+        for caus, arr in (("input", "fmu_real_inputs"), ("output", "fmu_real_outputs")):
+            vs = [v for v in t.variables if v.type == "Real" and v.causality == caus]
+            vr_list = re.search(rf"const unsigned {arr}\[\d+\] = {{([^}}]*)}};", c).group(1)
+            off_list = re.search(rf"const size_t {arr}_offset\[\d+\] = {{([^}}]*)}};", c).group(1)
+            if vs:
+                assert [int(x) for x in vr_list.split(",")] == [v.vr for v in vs]
+                assert off_list == ", ".join(f"offsetof(ModelData, {v.c_field})" for v in vs)
         # every start value is written with enough digits to round-trip
         for v in t.variables:
             if v.type == "Real" and v.start is not None:

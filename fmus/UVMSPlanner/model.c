@@ -13,9 +13,25 @@
 
 #include "fmu_model.h"
 
-static void set_ee_d(ModelData *d, const ModelCore *c)
+/* ee_d (the end-effector position of xi_d) is computed when an importer reads it (model_refresh):
+ * a master that does not log it does not pay for the forward kinematics */
+static void set_ee_d(ModelData *d, ModelCore *c)
 {
+    (void)d;
+    c->ee_stale = 1;
+}
+
+int model_output_stale(const ModelCore *c, unsigned vr)
+{
+    return c->ee_stale && vr >= VR_ee_d_FIRST && vr < VR_ee_d_FIRST + N_ee_d;
+}
+
+FmuStatus model_refresh(ModelData *d, ModelCore *c, char *msg, size_t msg_len)
+{
+    (void)msg, (void)msg_len;
     uvms_ee_position_ned(&c->chain, d->y.xi_d, d->y.ee_d);
+    c->ee_stale = 0;
+    return FMU_OK;
 }
 
 static FmuStatus ee_step(ModelData *d, ModelCore *c, double t, char *msg, size_t msg_len)

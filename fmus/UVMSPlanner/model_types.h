@@ -24,6 +24,10 @@ typedef struct {
     uvms_traj_planner traj;
     uvms_ee_planner ee;
     uvms_ee_state ee_state;
+    int ee_stale; /* ee_d not yet computed for the current xi_d (model_refresh) */
 } ModelCore;
+
+#define MODEL_LAZY_OUTPUTS 1 /* ee_d: forward kinematics, computed when read */
+#define MODEL_LAZY_VR(vr) ((vr) >= VR_ee_d_FIRST && (vr) < VR_ee_d_FIRST + N_ee_d)
 
 #endif

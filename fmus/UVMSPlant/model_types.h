@@ -51,5 +51,7 @@ typedef struct {
 } ModelCore;
 
 #define MODEL_LAZY_OUTPUTS 1
+/* the value references model_output_stale() may answer 1 for (a cheap test before the call) */
+#define MODEL_LAZY_VR(vr) ((vr) >= VR_nudot_FIRST && (vr) < VR_qddot_FIRST + N_qddot)
 
 #endif

@@ -166,9 +166,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 {
     BEGIN(GetReal, FN_GetValue);
     CHECK_ARRAYS(GetReal, vr, value);
-    for (size_t i = 0; i < nvr; i++)
-        if (fmu_get_real(inst, vr[i], &value[i]) != FMU_OK) return fmi2Error;
-    return fmi2OK;
+    return fmu_get_reals(inst, vr, nvr, value) == FMU_OK ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -204,9 +202,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 {
     BEGIN(SetReal, FN_SetValue);
     CHECK_ARRAYS(SetReal, vr, value);
-    for (size_t i = 0; i < nvr; i++)
-        if (fmu_set_real(inst, vr[i], value[i]) != FMU_OK) return fmi2Error;
-    return fmi2OK;
+    return fmu_set_reals(inst, vr, nvr, value) == FMU_OK ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

@@ -40,6 +40,10 @@ static const unsigned ALLOWED[FN_COUNT] = {
     if (!fmu_enter(inst, "fmi3" #name, ALLOWED[row])) return fmi3Error
 
 /* scalar variables only: one value per value reference */
+/* fmu_get_reals / fmu_set_reals take the value references as unsigned int (fmi2ValueReference);
+ * fmi3ValueReference is uint32_t, the same type on every platform the FMUs are built for */
+typedef char fmi3_vr_is_unsigned_int[(sizeof(fmi3ValueReference) == sizeof(unsigned) && (fmi3ValueReference)-1 == (unsigned)-1) ? 1 : -1];
+
 #define CHECK_ARRAYS(name)                                                                      \
     if (nValueReferences > 0 && (!valueReferences || !values)) {                               \
         fmu_log(inst, FMU_ERROR, FMU_LOG_ERROR, "fmi3" #name ": %zu value references but a NULL " \
@@ -180,9 +184,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 {
     BEGIN(GetFloat64, FN_GetValue);
     CHECK_ARRAYS(GetFloat64);
-    for (size_t i = 0; i < nValueReferences; i++)
-        if (fmu_get_real(inst, valueReferences[i], &values[i]) != FMU_OK) return fmi3Error;
-    return fmi3OK;
+    return fmu_get_reals(inst, (const unsigned *)valueReferences, nValueReferences, values) == FMU_OK ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -190,9 +192,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 {
     BEGIN(SetFloat64, FN_SetValue);
     CHECK_ARRAYS(SetFloat64);
-    for (size_t i = 0; i < nValueReferences; i++)
-        if (fmu_set_real(inst, valueReferences[i], values[i]) != FMU_OK) return fmi3Error;
-    return fmi3OK;
+    return fmu_set_reals(inst, (const unsigned *)valueReferences, nValueReferences, values) == FMU_OK ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],

@@ -202,9 +202,11 @@ static FmuStatus check_parameters(FmuInstance *inst)
 static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const char *where, double t)
 {
     const unsigned *vrs = causality == FMU_INPUT ? fmu_real_inputs : fmu_real_outputs;
+    const size_t *off = causality == FMU_INPUT ? fmu_real_inputs_offset : fmu_real_outputs_offset;
     unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
+    const char *base = (const char *)&inst->s.d;
     for (unsigned i = 0; i < n; i++) {
-        double x = *real_at(&inst->s.d, vrs[i]);
+        double x = *(const double *)(base + off[i]);
         if (!isfinite(x)) {
             char buf[96];
             if (!where) {
@@ -337,6 +339,46 @@ FmuStatus fmu_get_real(FmuInstance *inst, unsigned vr, double *value)
 #endif
     if (st == FMU_OK) *value = *real_at(&inst->s.d, vr);
     return st;
+}
+
+/* GetReal / SetReal of n values: one pass that copies while every value reference is a Real in
+ * range (and, for a set, an input: settable in any state but Terminated and Error, which the state
+ * machine already excludes) and no lazy output is stale; at the first one that is not, the rest
+ * goes through fmu_get_real / fmu_set_real, which refresh, check and name the variable. The result
+ * is the element-wise loop's, in ~10 instructions per value instead of ~40. */
+FmuStatus fmu_get_reals(FmuInstance *inst, const unsigned *vr, size_t n, double *value)
+{
+    const char *base = (const char *)&inst->s.d;
+    size_t i = 0;
+    for (; i < n; i++) {
+        unsigned r = vr[i];
+        if (r >= N_VARIABLES || fmu_vars[r].type != FMU_REAL) break;
+#ifdef MODEL_LAZY_OUTPUTS
+        if (MODEL_LAZY_VR(r) && model_output_stale(&inst->s.core, r)) break;
+#endif
+        value[i] = *(const double *)(base + fmu_vars[r].offset);
+    }
+    for (; i < n; i++) {
+        FmuStatus st = fmu_get_real(inst, vr[i], &value[i]);
+        if (st != FMU_OK) return st;
+    }
+    return FMU_OK;
+}
+
+FmuStatus fmu_set_reals(FmuInstance *inst, const unsigned *vr, size_t n, const double *value)
+{
+    char *base = (char *)&inst->s.d;
+    size_t i = 0;
+    for (; i < n; i++) {
+        unsigned r = vr[i];
+        if (r >= N_VARIABLES || fmu_vars[r].type != FMU_REAL || fmu_vars[r].causality != FMU_INPUT) break;
+        *(double *)(base + fmu_vars[r].offset) = value[i];
+    }
+    for (; i < n; i++) {
+        FmuStatus st = fmu_set_real(inst, vr[i], value[i]);
+        if (st != FMU_OK) return st;
+    }
+    return FMU_OK;
 }
 
 FmuStatus fmu_get_int(FmuInstance *inst, unsigned vr, FmuType type, int *value)

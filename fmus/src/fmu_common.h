@@ -92,6 +92,9 @@ FmuStatus fmu_reset(FmuInstance *inst);
 FmuStatus fmu_get_real(FmuInstance *inst, unsigned vr, double *value);
 FmuStatus fmu_get_int(FmuInstance *inst, unsigned vr, FmuType type, int *value);
 FmuStatus fmu_set_real(FmuInstance *inst, unsigned vr, double value);
+/* the same for n values (a fast pass; the element-wise checks and messages where it stops) */
+FmuStatus fmu_get_reals(FmuInstance *inst, const unsigned *vr, size_t n, double *value);
+FmuStatus fmu_set_reals(FmuInstance *inst, const unsigned *vr, size_t n, const double *value);
 FmuStatus fmu_set_int(FmuInstance *inst, unsigned vr, FmuType type, int value);
 /* error "no variable of type T": for the FMI types this FMU has none of (String, Float32, ...) */
 FmuStatus fmu_no_such_type(FmuInstance *inst, const char *fn, size_t nvr, const unsigned *vr);

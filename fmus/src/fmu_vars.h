@@ -36,9 +36,11 @@ typedef struct {
 } FmuVar;
 
 extern const FmuVar fmu_vars[N_VARIABLES];
-/* value references of the Real inputs / outputs (in table order) and how many there are */
+/* value references of the Real inputs / outputs (in table order), their offsets in ModelData and
+ * how many there are */
 extern const unsigned fmu_real_inputs[], fmu_real_inputs_count;
 extern const unsigned fmu_real_outputs[], fmu_real_outputs_count;
+extern const size_t fmu_real_inputs_offset[], fmu_real_outputs_offset[];
 
 /* memset 0, then the start value of every variable that has one (and the structural sizes) */
 void fmu_start_values(ModelData *d);

@@ -235,9 +235,13 @@ def model_vars_c(t: FMUTable) -> str:
                  f"{_C_VARI[v.variability]}, {_C_RULE[v.rule]}, offsetof(ModelData, {v.c_field})}},")
     L += ["};", ""]
     # the Real inputs and outputs, checked for finiteness around every doStep
+    # (their value references, for the messages, and their offsets in ModelData, for the check)
     for caus, arr in (("input", "fmu_real_inputs"), ("output", "fmu_real_outputs")):
-        vrs = [v.vr for v in t.variables if v.type == "Real" and v.causality == caus]
+        vs = [v for v in t.variables if v.type == "Real" and v.causality == caus]
+        vrs = [v.vr for v in vs]
+        offs = [f"offsetof(ModelData, {v.c_field})" for v in vs]
         L.append(f"const unsigned {arr}[{len(vrs) or 1}] = {{{', '.join(map(str, vrs or [0]))}}};")
+        L.append(f"const size_t {arr}_offset[{len(offs) or 1}] = {{{', '.join(offs or ['0'])}}};")
         L.append(f"const unsigned {arr}_count = {len(vrs)};")
     L += ["", "void fmu_start_values(ModelData *d)", "{", "    memset(d, 0, sizeof *d);"]
     for v in t.variables:
