@@ -279,9 +279,10 @@ def main(argv=None) -> int:
         print(f"{verdict}  {what}: RTF {rtf:.1f} vs goal {GOAL_RTF:g} "
               f"({rtf / GOAL_RTF:.2f} of the goal; {GOAL_RTF / rtf:.1f}x too slow)" if rtf < GOAL_RTF else
               f"{verdict}  {what}: RTF {rtf:.1f} vs goal {GOAL_RTF:g}")
-    native = min(sum(parts[(v, mm)] for mm in cosim.MODELS) for v in (2, 3))
-    print(f"budget at the goal: {STEP / GOAL_RTF * 1e6:.1f} us per 1 ms step; the three FMUs' doSteps alone take "
-          f"{native * 1e6:.1f} us (RTF <= {STEP / native:.1f} with a zero-cost master)")
+    from_py = min(sum(parts[(v, mm)] for mm in cosim.MODELS) for v in (2, 3))
+    print(f"budget at the goal: {STEP / GOAL_RTF * 1e6:.1f} us per 1 ms step; the native master's whole step "
+          f"(three doSteps, three gets, two sets, from C) takes {best_native / n_steps * 1e6:.1f} us; the three "
+          f"doSteps called from Python take {from_py * 1e6:.1f} us (each with its ctypes call)")
     print(f"benchmark wall time {time.perf_counter() - t_start:.1f} s")
     return 0
 
