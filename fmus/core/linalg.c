@@ -154,22 +154,6 @@ void uvms_chol_solve2_s(int n, const double *L, int lda, double *b1, double *b2)
     }
 }
 
-/* b = A^-1 b from uvms_chol_factor_s's L */
-void uvms_chol_solve_s(int n, const double *L, int lda, double *b)
-{
-    for (int i = 0; i < n; i++) {
-        const double *Li = L + i * lda;
-        double s = b[i];
-        for (int k = 0; k < i; k++) s -= Li[k] * b[k];
-        b[i] = s / Li[i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = b[i];
-        for (int k = i + 1; k < n; k++) s -= L[k * lda + i] * b[k];
-        b[i] = s / L[i * lda + i];
-    }
-}
-
 int uvms_chol6_factor(const double *A, int lda, uvms_chol6 *c)
 {
     double (*L)[6] = c->L, *inv = c->inv, d;

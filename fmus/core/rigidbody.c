@@ -1,6 +1,7 @@
 /*
  * rigidbody.c - port of uvms_fmu/rigidbody.py: the constant chain of vehicle + arm, Featherstone's
- * CRBA and RNEA (floating base), poses, the arm's Jacobian and the hydrostatic wrenches.
+ * CRBA and RNEA (floating base), poses and the arm's Jacobian (the plant's one-pass evaluation of
+ * the dynamics with the hydrostatics is uvms_body_terms in plant.c).
  * Spatial vectors [linear; angular] in each body's own frame at its origin.
  */
 #include <string.h>
@@ -206,23 +207,6 @@ void uvms_arm_jacobian(const uvms_chain *ch, const uvms_poses *ps, double J[3][U
     }
 }
 
-void uvms_velocities(const uvms_chain *ch, const uvms_tf *tf, const double nu[6], const double *qd,
-                     double (*vs)[6])
-{
-    double c[3], d[3];
-    memcpy(vs[0], nu, 6 * sizeof(double));
-    for (int i = 0; i < ch->m; i++) {
-        const double *vp = vs[i];
-        double *vi = vs[i + 1];
-        double w[3];
-        uvms_mat3_tvec(tf->R[i], vp + 3, w);
-        uvms_cross(tf->p[i], vp + 3, c);
-        for (int k = 0; k < 3; k++) d[k] = vp[k] - c[k];
-        uvms_mat3_tvec(tf->R[i], d, vi);
-        for (int k = 0; k < 3; k++) vi[3 + k] = w[k] + ch->axis[i][k] * qd[i];
-    }
-}
-
 void uvms_cross_force(const double v[6], const double f[6], double out[6])
 {
     double a[3], b[3], c[3];
@@ -308,53 +292,6 @@ void uvms_rnea_tf_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, co
         for (int k = 0; k < 3; k++) a[i + 1][3 + k] = t1[k] + ax[k] * qdd[i] + t2[k];
     }
     body_wrenches(ch, UVMS_C6(v), UVMS_C6(a), f_ext, f);
-    rnea_backward(ch, tf, f, tau);
-}
-
-/* rnea_tf with a0 = qdd = 0: the forward pass without the terms these zeros make exact zeros
- * (X a_p for the first link, axis qdd), so the result is bitwise uvms_rnea_tf's */
-void uvms_rnea_bias_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, const double *qd,
-                     const double (*f_ext)[6], double *tau)
-{
-    int m = ch->m;
-    double v[UVMS_MAX_JOINTS + 1][6], a[UVMS_MAX_JOINTS + 1][6], f[UVMS_MAX_JOINTS + 1][6];
-    memcpy(v[0], nu, sizeof v[0]);
-    for (int k = 0; k < 6; k++) a[0][k] = 0.0;
-    for (int i = 0; i < m; i++) {
-        const double *vp = v[i], *ap = a[i], *ax = ch->axis[i];
-        const double (*R)[3] = tf->R[i];
-        const double *p = tf->p[i];
-        double *vi = v[i + 1], *ai = a[i + 1];
-        double c[3], d[3], sqd[3], t1[3], t2[3];
-        /* w = R.T @ vp[3:] + ax qd; vi = [R.T @ (vp[:3] - p x vp[3:]); w] */
-        uvms_mat3_tvec(R, vp + 3, vi + 3);
-        uvms_axpy3(qd[i], ax, vi + 3, vi + 3);
-        uvms_cross(p, vp + 3, c);
-        uvms_sub3(vp, c, d);
-        uvms_mat3_tvec(R, d, vi);
-        /* ai = [R.T @ (ap[:3] - p x ap[3:]) + vi[:3] x sqd; R.T @ ap[3:] + w x sqd], sqd = ax qd */
-        uvms_scale3(qd[i], ax, sqd);
-        uvms_cross(vi, sqd, ai);
-        uvms_cross(vi + 3, sqd, ai + 3);
-        if (i > 0) {
-            uvms_cross(p, ap + 3, c);
-            uvms_sub3(ap, c, d);
-            uvms_mat3_tvec(R, d, t1);
-            uvms_add3(t1, ai, ai);
-            uvms_mat3_tvec(R, ap + 3, t2);
-            uvms_add3(t2, ai + 3, ai + 3);
-        }
-    }
-    body_wrenches(ch, UVMS_C6(v), UVMS_C6(a), f_ext, f);
-    rnea_backward(ch, tf, f, tau);
-}
-
-/* With no motion every body's wrench is -f_ext (I 0 + 0 x* I 0 - f_ext, exactly) */
-void uvms_rnea_static_(const uvms_chain *ch, const uvms_tf *tf, const double (*f_ext)[6], double *tau)
-{
-    double f[UVMS_MAX_JOINTS + 1][6];
-    for (int b = 0; b <= ch->m; b++)
-        for (int k = 0; k < 6; k++) f[b][k] = -f_ext[b][k];
     rnea_backward(ch, tf, f, tau);
 }
 
@@ -490,11 +427,6 @@ void uvms_crba_tf(const uvms_chain *ch, const uvms_tf *tf, double (*M)[UVMS_MAX_
         for (int i = 0; i < m; i++) M[6 + i][k] = M[k][6 + i];
 }
 
-void uvms_crba_blocks(const uvms_chain *ch, const uvms_tf *tf, double (*Mv)[6], double (*Mq)[UVMS_MAX_JOINTS])
-{
-    crba_(ch, tf, &Mv[0][0], 6, &Mq[0][0], UVMS_MAX_JOINTS, NULL, 0);
-}
-
 void uvms_crba(const uvms_chain *ch, const double *q, double *M)
 {
     uvms_tf tf;
@@ -507,45 +439,3 @@ void uvms_crba(const uvms_chain *ch, const double *q, double *M)
         for (int j = 0; j < n; j++) M[i * n + j] = Ms[i][j];
 }
 
-/* body b's weight and buoyancy for NED z (down) in its frame */
-static void hydrostatic_wrench(const uvms_chain *ch, int b, const double down[3], double g, double rho, double w[6])
-{
-    for (int k = 0; k < 6; k++) w[k] = 0.0;
-    for (int h = 0; h < ch->n_hydro[b]; h++) {
-        const uvms_hydro *hy = &ch->hydro[b][h];
-        double Fw[3], Fb[3], c1[3], c2[3];
-        uvms_scale3(hy->mass * g, down, Fw);
-        uvms_scale3(-rho * g * hy->volume, down, Fb);
-        uvms_cross(hy->com, Fw, c1);
-        uvms_cross(hy->cob, Fb, c2);
-        /* w += [Fw + Fb; com x Fw + cob x Fb] */
-        uvms_add3(Fw, Fb, Fw);
-        uvms_add3(c1, c2, c1);
-        uvms_add3(w, Fw, w);
-        uvms_add3(w + 3, c1, w + 3);
-    }
-}
-
-void uvms_hydrostatic_wrenches_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_poses *ps,
-                                double g, double rho, double (*w)[6])
-{
-    for (int b = 0; b <= ch->m; b++) {
-        const double (*Rv)[3] = ps->R[b];
-        double down[3]; /* (R_nb Rv)^T e_z: the last row of R_nb Rv */
-        for (int k = 0; k < 3; k++) down[k] = R_nb[2][0] * Rv[0][k] + R_nb[2][1] * Rv[1][k] + R_nb[2][2] * Rv[2][k];
-        hydrostatic_wrench(ch, b, down, g, rho, w[b]);
-    }
-}
-
-/* The same from the joint transforms: down_0 = R_nb^T e_z, down_i = R_i^T down_(i-1) (a 3-vector
- * carried along the chain instead of the body orientations R_nb Rv; equal up to rounding) */
-void uvms_hydrostatic_wrenches_tf_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_tf *tf,
-                                   double g, double rho, double (*w)[6])
-{
-    double down[3] = {R_nb[2][0], R_nb[2][1], R_nb[2][2]};
-    hydrostatic_wrench(ch, 0, down, g, rho, w[0]);
-    for (int b = 1; b <= ch->m; b++) {
-        uvms_mat3_tvec(tf->R[b - 1], down, down);
-        hydrostatic_wrench(ch, b, down, g, rho, w[b]);
-    }
-}

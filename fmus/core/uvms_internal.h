@@ -65,7 +65,6 @@ void uvms_lu_solve_s(int n, const double *LU, int lda, const int *piv, double *b
 /* Cholesky A = L L^T in place (lower triangle, row stride lda) and the solve with it */
 int uvms_chol_factor_s(int n, double *A, int lda);
 void uvms_chol_solve2_s(int n, const double *L, int lda, double *b1, double *b2);
-void uvms_chol_solve_s(int n, const double *L, int lda, double *b);
 /* x = A^-1 b by Cholesky for a symmetric positive definite A (lower triangle read, stride
  * UVMS_MAX_N; A, b unchanged, x may be b); UVMS_E_SINGULAR if A does not factor */
 int uvms_chol_solve_lower(int n, const double (*A)[UVMS_MAX_N], const double *b, double *x);
@@ -286,33 +285,17 @@ void uvms_ee_pose(const uvms_chain *ch, const uvms_poses *ps, uvms_mat3 R, doubl
 /* d p_ee / d q (3 x m), column i in J[.][i] */
 void uvms_arm_jacobian(const uvms_chain *ch, const uvms_poses *ps, double J[3][UVMS_MAX_JOINTS]);
 /* spatial velocity of every body in its own frame */
-void uvms_velocities(const uvms_chain *ch, const uvms_tf *tf, const double nu[6], const double *qd,
-                     double (*vs)[6]);
 /* M (stride UVMS_MAX_N), tau: as uvms_crba / uvms_rnea with precomputed joint transforms */
 void uvms_crba_tf(const uvms_chain *ch, const uvms_tf *tf, double (*M)[UVMS_MAX_N]);
 void uvms_rnea_tf_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, const double *qd,
                    const double *a0, const double *qdd, const double (*f_ext)[6], double *tau);
 #define uvms_rnea_tf(ch, tf, nu, qd, a0, qdd, f_ext, tau) \
     uvms_rnea_tf_((ch), (tf), (nu), (qd), (a0), (qdd), UVMS_C6(f_ext), (tau))
-void uvms_hydrostatic_wrenches_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_poses *ps,
-                                double g, double rho, double (*w)[6]);
-#define uvms_hydrostatic_wrenches(ch, R_nb, ps, g, rho, w) \
-    uvms_hydrostatic_wrenches_((ch), UVMS_C3(R_nb), (ps), (g), (rho), (w))
-void uvms_hydrostatic_wrenches_tf_(const uvms_chain *ch, const double (*R_nb)[3], const uvms_tf *tf,
-                                   double g, double rho, double (*w)[6]);
-#define uvms_hydrostatic_wrenches_tf(ch, R_nb, tf, g, rho, w) \
-    uvms_hydrostatic_wrenches_tf_((ch), UVMS_C3(R_nb), (tf), (g), (rho), (w))
 void uvms_cross_force(const double v[6], const double f[6], double out[6]);
 /* the two diagonal blocks of uvms_crba_tf's M: Mv = M[0:6, 0:6], Mq = M[6:, 6:] (row stride
  * UVMS_MAX_JOINTS); the vehicle-arm coupling M[0:6, 6:] is not computed */
-void uvms_crba_blocks(const uvms_chain *ch, const uvms_tf *tf, double (*Mv)[6], double (*Mq)[UVMS_MAX_JOINTS]);
 /* uvms_rnea_tf with nu = qd = a0 = qdd = 0 (the generalised forces of the wrenches f_ext alone) */
-void uvms_rnea_static_(const uvms_chain *ch, const uvms_tf *tf, const double (*f_ext)[6], double *tau);
-#define uvms_rnea_static(ch, tf, f_ext, tau) uvms_rnea_static_((ch), (tf), UVMS_C6(f_ext), (tau))
 /* uvms_rnea_tf with a0 = qdd = 0 (the velocity bias, minus the wrenches f_ext, which may be NULL) */
-void uvms_rnea_bias_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, const double *qd,
-                     const double (*f_ext)[6], double *tau);
-#define uvms_rnea_bias(ch, tf, nu, qd, f_ext, tau) uvms_rnea_bias_((ch), (tf), (nu), (qd), UVMS_C6(f_ext), (tau))
 
 /* ------------------------------------------------------------------ plant.c */
 /* the constants of uvms_body_terms (uvms_plant_model.k) from p and its chain */
