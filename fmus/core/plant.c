@@ -170,21 +170,6 @@ static void vrbi_of_link(double m, const double h[3], const double (*Ib)[3], con
 #undef IB
 }
 
-/* out = V x* F = [w x F_l; w x F_a + v x F_l] (uvms_cross_force), V = [v; w] */
-static inline void cross_force(const double V[6], const double F[6], double out[6])
-{
-    double a[3], b[3], c[3];
-    uvms_cross(V + 3, F, a);
-    uvms_cross(V + 3, F + 3, b);
-    uvms_cross(V, F, c);
-    out[0] = a[0];
-    out[1] = a[1];
-    out[2] = a[2];
-    out[3] = b[0] + c[0];
-    out[4] = b[1] + c[1];
-    out[5] = b[2] + c[2];
-}
-
 /* out = V x w = [V_w x w_l + V_l x w_w; V_w x w_w] (motion cross product; rnea's v x (S qd)) */
 static inline void cross_motion(const double V[6], const double w[6], double out[6])
 {
@@ -257,7 +242,7 @@ void uvms_body_terms(const uvms_params *p, const uvms_chain *ch, const uvms_plan
     {   /* f_0 = nu x* (I_0 nu) */
         double Iv[6];
         vrbi_vec(&I0, nu, Iv);
-        cross_force(nu, Iv, f[0]);
+        uvms_cross_force(nu, Iv, f[0]);
         if (hydro) { /* - [kf down; rh x down] (hydrostatic_wrench) */
             double F[3];
             uvms_scale3(k->kf[0], down, F);
@@ -299,7 +284,7 @@ void uvms_body_terms(const uvms_params *p, const uvms_chain *ch, const uvms_plan
         vrbi_of_link(k->lm[b], k->lh[b], UVMS_C3(k->lI[b]), UVMS_C3(Rw), pw, Ib);
         vrbi_vec(Ib, A, fb);
         vrbi_vec(Ib, V, IV);
-        cross_force(V, IV, cf);
+        uvms_cross_force(V, IV, cf);
         add6(fb, cf);
         if (hydro) { /* - [kf down; (R rh + kf p) x down]: the body-frame wrench moved to the vehicle origin */
             double r[3], F[3];

@@ -207,20 +207,6 @@ void uvms_arm_jacobian(const uvms_chain *ch, const uvms_poses *ps, double J[3][U
     }
 }
 
-void uvms_cross_force(const double v[6], const double f[6], double out[6])
-{
-    double a[3], b[3], c[3];
-    uvms_cross(v + 3, f, a);
-    uvms_cross(v + 3, f + 3, b);
-    uvms_cross(v, f, c);
-    out[0] = a[0];
-    out[1] = a[1];
-    out[2] = a[2];
-    out[3] = b[0] + c[0];
-    out[4] = b[1] + c[1];
-    out[5] = b[2] + c[2];
-}
-
 /* rnea: fb = I @ a[b] + cross_force(v[b], I @ v[b]) (- f_ext[b]) for every body */
 static void body_wrenches(const uvms_chain *ch, const double (*v)[6], const double (*a)[6],
                           const double (*f_ext)[6], double (*f)[6])

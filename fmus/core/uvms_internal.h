@@ -291,7 +291,20 @@ void uvms_rnea_tf_(const uvms_chain *ch, const uvms_tf *tf, const double *nu, co
                    const double *a0, const double *qdd, const double (*f_ext)[6], double *tau);
 #define uvms_rnea_tf(ch, tf, nu, qd, a0, qdd, f_ext, tau) \
     uvms_rnea_tf_((ch), (tf), (nu), (qd), (a0), (qdd), UVMS_C6(f_ext), (tau))
-void uvms_cross_force(const double v[6], const double f[6], double out[6]);
+/* out = v x* f = [w x f_l; w x f_a + v_l x f_l] for v = [v_l; w] (spatial force cross product) */
+static inline void uvms_cross_force(const double v[6], const double f[6], double out[6])
+{
+    double a[3], b[3], c[3];
+    uvms_cross(v + 3, f, a);
+    uvms_cross(v + 3, f + 3, b);
+    uvms_cross(v, f, c);
+    out[0] = a[0];
+    out[1] = a[1];
+    out[2] = a[2];
+    out[3] = b[0] + c[0];
+    out[4] = b[1] + c[1];
+    out[5] = b[2] + c[2];
+}
 /* the two diagonal blocks of uvms_crba_tf's M: Mv = M[0:6, 0:6], Mq = M[6:, 6:] (row stride
  * UVMS_MAX_JOINTS); the vehicle-arm coupling M[0:6, 6:] is not computed */
 /* uvms_rnea_tf with nu = qd = a0 = qdd = 0 (the generalised forces of the wrenches f_ext alone) */
