@@ -17,7 +17,6 @@ import pytest
 
 from uvms_fmu import campaign as cp
 from uvms_fmu.errors import ConfigError
-from uvms_fmu.fmu.testing import build_once
 from uvms_fmu.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,12 +48,6 @@ def write(tmp_path, text, name="spec.toml"):
     p = tmp_path / name
     p.write_text(text)
     return p
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    fmus = build_once(tmp_path_factory.getbasetemp() / "fmus")
-    return fmus["UVMSPlant", 2].parent.parent
 
 
 # --------------------------------------------------------------------------- the SPEC

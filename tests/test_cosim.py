@@ -21,20 +21,12 @@ import pytest
 from uvms_fmu import cosim, simulate
 from uvms_fmu.cli import main
 from uvms_fmu.errors import UVMSError
-from uvms_fmu.fmu.testing import build_once
 from uvms_fmu.results import RunResult
 from uvms_fmu.scenario import load_scenario
 
 OFFSET = np.array([-0.1, 0.05, 0.05, 0.02, -0.01, -0.05])
 FIELDS = ("xi", "xi_d", "xidot", "xidot_d", "e", "thrust", "esc", "tau_q", "d_hat", "d_true", "ee", "ee_d")
 TOL = 1e-6
-
-
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.getbasetemp() / "fmus"
-    build_once(out)
-    return out
 
 
 def comparable(name: str, **changes):

@@ -22,15 +22,7 @@ from uvms_fmu.errors import UVMSError
 from uvms_fmu.fmu import ssp
 from uvms_fmu.fmu.container import write_container
 from uvms_fmu.fmu.slave import Slave
-from uvms_fmu.fmu.testing import build_once
 from uvms_fmu.scenario import load_scenario
-
-
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.getbasetemp() / "fmus"
-    build_once(out)
-    return out
 
 
 def _vec(res, prefix, k):

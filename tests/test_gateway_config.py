@@ -33,9 +33,9 @@ def gateway_fmu(tmp_path_factory):
     return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
 
 
-def mutate(path, value):
-    """BASE with path (tuple of keys / indices) set to value (or deleted for ...)."""
-    d = copy.deepcopy(BASE)
+def mutate(path, value, base=None):
+    """BASE (or base) with path (tuple of keys / indices) set to value (or deleted for ...)."""
+    d = copy.deepcopy(BASE if base is None else base)
     node = d
     for k in path[:-1]:
         node = node[k]

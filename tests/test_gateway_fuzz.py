@@ -8,20 +8,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import pytest
-
 from gateway import dronecan as dc
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import fuzz_gateway  # noqa: E402
-from uvms_fmu.fmu.testing import build_once  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
 
 
 def test_fuzzed_inputs_never_crash_the_gateway(fmu):

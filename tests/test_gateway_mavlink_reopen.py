@@ -14,14 +14,8 @@ from gateway import mavlink as gm
 from gateway.config import load_config
 from gateway.loop import Gateway
 from uvms_fmu.errors import ConfigError
-from uvms_fmu.fmu.testing import build_once
 
 from gateway_rig import GCS, free_port, write_config
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")[("UVMSController", 2)]
 
 
 def _gateway(tmp_path, fmu, extra: str = ""):

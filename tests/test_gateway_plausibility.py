@@ -10,22 +10,10 @@ import time
 
 import pytest
 
-from gateway import mavlink as gm
 from gateway.config import DEFAULT_RANGES, load_config
 from gateway.safety import State
 from gateway_rig import Rig, write_config
 from uvms_fmu.errors import ConfigError
-from uvms_fmu.fmu.testing import build_once
-
-
-@pytest.fixture(scope="module")
-def dialect():
-    return gm.load_dialect()
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
 
 
 def test_ranges_in_the_config(tmp_path, fmu):

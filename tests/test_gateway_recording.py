@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import can
 import pytest
 from pymavlink import mavutil
 
@@ -23,19 +22,8 @@ from gateway.recording import (Recorder, RecordingError, mavlink_frame_length, r
 from gateway.replay import raw_commands, replay
 from gateway_rig import GCS, Rig, sensor_messages, write_config
 from uvms_fmu.errors import ConfigError
-from uvms_fmu.fmu.testing import build_once
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def dialect():
-    return gm.load_dialect()
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
 
 
 def test_sigkill_loses_at_most_the_last_cycle(tmp_path, fmu, dialect):

@@ -15,25 +15,13 @@ from pathlib import Path
 import can
 import pytest
 
-from gateway import mavlink as gm
 from gateway.busio import ReopenConfig, ResilientBus, backoff_delay, parse_reopen
 from gateway.config import load_config
 from gateway.loop import Gateway
 from gateway_rig import Rig, write_config
 from uvms_fmu.errors import ConfigError
-from uvms_fmu.fmu.testing import build_once
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def dialect():
-    return gm.load_dialect()
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
 
 
 def test_backoff_is_exponential_and_capped():

@@ -16,17 +16,6 @@ from gateway.replay import compare_can, raw_commands, replay
 from gateway_rig import Rig, write_config
 from uvms_fmu.cli import main
 from uvms_fmu.errors import UVMSError
-from uvms_fmu.fmu.testing import build_once
-
-
-@pytest.fixture(scope="module")
-def dialect():
-    return gm.load_dialect()
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
 
 
 @pytest.fixture(scope="module")

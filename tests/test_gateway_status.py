@@ -19,19 +19,8 @@ from gateway import mavlink as gm
 from gateway.status import (LoopMonitor, OperatorView, StatusLine, error_kind, format_status,
                             percentile, status_fields)
 from gateway_rig import Rig, write_config
-from uvms_fmu.fmu.testing import build_once
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def dialect():
-    return gm.load_dialect()
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
 
 
 def test_percentile_and_monitor():

@@ -15,6 +15,7 @@ from gateway.config import parse_config
 from gateway.safety import State
 from uvms_fmu.errors import ConfigError
 
+from test_gateway_config import mutate
 from test_gateway_loop import EXAMPLE, Rig, arm, dialect, gateway_fmu  # noqa: F401  (fixtures)
 
 BASE = tomllib.loads(EXAMPLE.read_text())
@@ -39,25 +40,14 @@ def test_config():
     assert c.can.esc_protocol == "vesc" and c.vesc.command == "current" and c.vesc.max_current == 51.0
     assert [o.esc_index for o in c.outputs] == IDS
     assert parse_config(BASE, "d.toml").can.esc_protocol == "dronecan" and parse_config(BASE, "d.toml").vesc is None
-    def mutated(base, path, value):
-        d = copy.deepcopy(base)
-        node = d
-        for k in path[:-1]:
-            node = node[k]
-        if value is ...:
-            del node[path[-1]]
-        else:
-            node[path[-1]] = value
-        return d
-
-    cases = [(mutated(make_dict(), ("can", "esc_protocol"), "pwm"), "can.esc_protocol", "'pwm'"),
-             (mutated(make_dict(), ("vesc",), ...), "vesc", "missing"),
-             (mutated(make_dict(), ("vesc", "command"), "duty"), "vesc.command", "'duty'"),
-             (mutated(make_dict(command="rpm"), ("vesc", "max_erpm"), ...), "vesc.max_erpm", "missing"),
-             (mutated(make_dict(), ("vesc", "max_current"), -1.0), "vesc.max_current", "-1.0"),
-             (mutated(make_dict(), ("outputs", 0, "esc_index"), 255), "outputs[0].esc_index", "255"),
-             (mutated(BASE, ("vesc",), {"command": "rpm"}), "vesc", "esc_protocol"),
-             (mutated(BASE, ("outputs", 0, "esc_index"), 23), "outputs[0].esc_index", "23")]
+    cases = [(mutate(("can", "esc_protocol"), base=make_dict(), value="pwm"), "can.esc_protocol", "'pwm'"),
+             (mutate(("vesc",), base=make_dict(), value=...), "vesc", "missing"),
+             (mutate(("vesc", "command"), base=make_dict(), value="duty"), "vesc.command", "'duty'"),
+             (mutate(("vesc", "max_erpm"), base=make_dict(command="rpm"), value=...), "vesc.max_erpm", "missing"),
+             (mutate(("vesc", "max_current"), base=make_dict(), value=-1.0), "vesc.max_current", "-1.0"),
+             (mutate(("outputs", 0, "esc_index"), base=make_dict(), value=255), "outputs[0].esc_index", "255"),
+             (mutate(("vesc",), base=BASE, value={"command": "rpm"}), "vesc", "esc_protocol"),
+             (mutate(("outputs", 0, "esc_index"), base=BASE, value=23), "outputs[0].esc_index", "23")]
     for d, field, text in cases:
         with pytest.raises(ConfigError) as ei:
             parse_config(d, "v.toml")

@@ -11,14 +11,8 @@ import pytest
 from gateway.config import load_config
 from gateway.loop import Gateway
 from uvms_fmu.errors import ConfigError
-from uvms_fmu.fmu.testing import build_once
 
 from gateway_rig import write_config
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")[("UVMSController", 2)]
 
 
 def _with_wait(text: str, wait: str) -> str:

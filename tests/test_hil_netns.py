@@ -17,7 +17,6 @@ import pytest
 
 from hil.netns import namespace_support
 from hil.runner import read_plant_csv, run
-from uvms_fmu.fmu.testing import build_once
 
 OK, WHY = namespace_support()
 pytestmark = pytest.mark.skipif(not OK, reason=f"private network namespaces unavailable: {WHY}")
@@ -32,13 +31,6 @@ QUIET = {f"autopilot.noise_{k}": 0.0 for k in ("position", "attitude", "velocity
 EXP2 = {**QUIET, "autopilot.latency": 0.0, "autopilot.jitter": 0.0, "autopilot.attitude_hz": 250.0,
         "autopilot.local_position_hz": 250.0, "autopilot.odometry_hz": 250.0, "arm.joint_state_hz": 250.0,
         "bench.plant_dt": 0.002}
-
-
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.getbasetemp() / "fmus"
-    build_once(out)
-    return out
 
 
 def _events(out: Path, name: str = "bench/events.jsonl") -> list[dict]:

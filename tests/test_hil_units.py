@@ -26,10 +26,6 @@ from uvms_fmu.scenario import load_scenario
 BENCH = "hil/bench_udp.toml"
 
 
-@pytest.fixture(scope="module")
-def dialect():
-    return gm.load_dialect()
-
 
 def _bench_data(**extra):
     data = tomllib.loads(open(BENCH).read())

@@ -17,7 +17,6 @@ from hil.config import load_bench_config
 from hil.gwconfig import gateway_config, to_toml
 from hil.runner import hil_result, hold_metrics
 from uvms_fmu.errors import UVMSError
-from uvms_fmu.fmu.testing import build_once
 from uvms_fmu.scenario import load_scenario
 
 
@@ -25,13 +24,6 @@ def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.getbasetemp() / "fmus"
-    build_once(out)
-    return out
 
 
 def _pair(tmp_path, fmu_dir, port, channel, faults=()):
