@@ -325,6 +325,28 @@ def _netns_ready() -> bool:
     return os.environ.get("UVMS_BENCH_NETNS") == "1"
 
 
+def rerun_in_netns(script: str, argv) -> int | None:
+    """Run ``script argv`` again inside a private network namespace (``unshare --net``, loopback up,
+    multicast routed to it) and return its exit status; None when already inside one, or when no
+    namespace can be made here (the caller then falls back to the in-process virtual bus)."""
+    if _netns_ready() or not shutil.which("unshare") or subprocess.run(["unshare", "--net", "true"]).returncode:
+        return None
+    cmd = ["unshare", "--net", "sh", "-c",
+           "ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec \"$@\"", "sh",
+           sys.executable, script, *(argv if argv is not None else sys.argv[1:])]
+    return subprocess.run(cmd, env=dict(os.environ, UVMS_BENCH_NETNS="1")).returncode
+
+
+def controller_fmu(fmus: Path) -> Path:
+    """The FMI 2 controller FMU under ``fmus`` (built there with the default presets if missing)."""
+    fmu = fmus / "fmi2" / "UVMSController.fmu"
+    if not fmu.exists():
+        from uvms_fmu.fmu.build import build
+
+        build("2", "bluerov2_heavy", "alpha5", fmus)
+    return fmu
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=10.0)
@@ -345,19 +367,12 @@ def main(argv=None) -> int:
                          "then the profiler's, not the gateway's)")
     args = ap.parse_args(argv)
     if args.can == "udp_multicast" and not _netns_ready():
-        if shutil.which("unshare") and subprocess.run(["unshare", "--net", "true"]).returncode == 0:
-            env = dict(os.environ, UVMS_BENCH_NETNS="1")
-            cmd = ["unshare", "--net", "sh", "-c",
-                   "ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec \"$@\"", "sh",
-                   sys.executable, __file__, *(argv if argv is not None else sys.argv[1:])]
-            return subprocess.run(cmd, env=env).returncode
+        rc = rerun_in_netns(__file__, argv)
+        if rc is not None:
+            return rc
         print("no network namespace available: CAN on the in-process virtual bus (no ESC telemetry)")
         args.can = "virtual"
-    fmu = args.fmus / "fmi2" / "UVMSController.fmu"
-    if not fmu.exists():
-        from uvms_fmu.fmu.build import build
-
-        build("2", "bluerov2_heavy", "alpha5", args.fmus)
+    fmu = controller_fmu(args.fmus)
     load = os.getloadavg()
     print(f"bench_gateway: {time.strftime('%Y-%m-%d %H:%M')} UTC, {os.cpu_count()} CPUs, load average "
           f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min) before the run")

@@ -27,9 +27,7 @@ import argparse
 import collections
 import math
 import os
-import shutil
 import socket
-import subprocess
 import sys
 import time
 import tomllib
@@ -38,6 +36,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import bench_gateway as bg  # noqa: E402  (its network-namespace re-run and FMU lookup)
 
 MCAST = "239.74.163.9"
 MCAST_PORT = 43119
@@ -57,11 +58,9 @@ def main(argv=None) -> int:
     ap.add_argument("--fmus", type=Path, default=ROOT / "build" / "fmus")
     args = ap.parse_args(argv)
     if args.can == "udp_multicast" and os.environ.get("UVMS_BENCH_NETNS") != "1":
-        if shutil.which("unshare") and subprocess.run(["unshare", "--net", "true"]).returncode == 0:
-            cmd = ["unshare", "--net", "sh", "-c",
-                   "ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec \"$@\"", "sh",
-                   sys.executable, __file__, *(argv if argv is not None else sys.argv[1:])]
-            return subprocess.run(cmd, env=dict(os.environ, UVMS_BENCH_NETNS="1")).returncode
+        rc = bg.rerun_in_netns(__file__, argv)
+        if rc is not None:
+            return rc
         print("no network namespace available: CAN on the in-process virtual bus")
         args.can = "virtual"
 
@@ -74,11 +73,7 @@ def main(argv=None) -> int:
     from gateway.loop import Gateway
     from gateway.safety import State
 
-    fmu = args.fmus / "fmi2" / "UVMSController.fmu"
-    if not fmu.exists():
-        from uvms_fmu.fmu.build import build
-
-        build("2", "bluerov2_heavy", "alpha5", args.fmus)
+    fmu = bg.controller_fmu(args.fmus)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

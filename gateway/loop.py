@@ -405,7 +405,8 @@ class Gateway:
                 if self._vesc is not None:
                     self._read_vesc(msg, now)
                     continue
-                key = (msg.arbitration_id, bytes(msg.data))
+                data = bytes(msg.data)
+                key = (msg.arbitration_id, data)
                 if key in new or key in old:
                     # a frame we sent in the last two cycles, looped back by the interface (python-can's
                     # udp_multicast hands every sender its own frames): nothing to reassemble
@@ -413,7 +414,7 @@ class Gateway:
                     old.discard(key)
                     self.stats["can_echo"] += 1
                     continue
-                res = self.reassembler.feed(msg.arbitration_id, bytes(msg.data), now) \
+                res = self.reassembler.feed(msg.arbitration_id, data, now) \
                     if msg.is_extended_id and not msg.is_remote_frame and not msg.is_error_frame else None
                 if isinstance(res, dc.Rejected):
                     self.stats["can_rejected"] += 1
