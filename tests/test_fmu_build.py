@@ -56,6 +56,38 @@ def test_simulate_fmu_runs(fmus, model, version):
         assert np.all(np.isfinite(r[name]))
 
 
+@pytest.mark.parametrize("model,version", [(m, v) for m in ("UVMSController", "UVMSPlant") for v in (2, 3)])
+def test_every_real_input_is_checked_finite_at_each_step(fmus, model, version):
+    """doStep checks the Real inputs by runs of adjacent values with one sum (fmu_common.c
+    check_finite): a NaN or an infinity in any one of them, first, last or in between, is an error
+    that names it; finite values whose sum overflows are not."""
+    import math
+
+    from fmpy.fmi1 import FMICallException
+
+    s = Slave(str(fmus[model, version]))
+    try:
+        s.initialize({})
+        state = s.get_state()
+        inputs = [n for n, v in s.variables.items() if v.causality == "input" and s._kind(n) == "Real"]
+        assert len(inputs) > 10
+        for i, name in enumerate(inputs):
+            s.set_state(state)
+            bad = (math.nan, math.inf, -math.inf)[i % 3]
+            s.set({name: bad})
+            with pytest.raises(FMICallException):
+                s.step(0.0, 0.01)
+            assert f"input '{name}' = {bad:g}: expected a finite number" in s.errors()[-1]
+        if model == "UVMSPlant":  # commands are clipped: huge finite ones are valid inputs
+            s.set_state(state)
+            s.set({n: 1e308 for n in inputs if n.startswith("esc[")})
+            s.step(0.0, 0.01)
+            assert all(math.isfinite(x) for x in s.vector("eta"))
+        s.free_state(state)
+    finally:
+        s.free()
+
+
 def test_only_fmi_functions_are_exported(fmus):
     for (model, version), path in fmus.items():
         d = extract(str(path))

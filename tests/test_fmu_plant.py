@@ -163,6 +163,35 @@ def test_accelerations_are_those_of_the_last_step(fmus, version):
         s.free()
 
 
+LAZY = ("thrust", "tau_thr", "nudot", "qddot", "v_c", "ee")  # computed when read (model_refresh)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_lazy_outputs_read_in_one_call_equal_those_read_one_by_one(fmus, version):
+    """The outputs the plant computes only when read (by group: accelerations, thrusts, current,
+    end-effector position) give the same values in one GetReal of every output, lazy and not
+    interleaved, in any order, as read one variable at a time from the same state; and a second read
+    gives the same again (computed once per step)."""
+    s = Slave(str(fmus["UVMSPlant", version]))
+    try:
+        s.initialize({**NOISY, "dt_internal": 0.005})
+        _run_plant(s, 2)
+        state = s.get_state()
+        outputs = [n for n, v in s.variables.items() if v.causality == "output"]
+        assert all(any(n.startswith(p + "[") for n in outputs) for p in LAZY)
+        rng = np.random.default_rng(11)
+        order = list(rng.permutation(outputs))
+        together = dict(zip(order, s.get(order)))
+        s.set_state(state)
+        one_by_one = {n: s[n] for n in reversed(order)}
+        assert together == one_by_one
+        assert dict(zip(order, s.get(order))) == together
+        assert all(math.isfinite(v) and v != 0.0 for n, v in together.items() if n.startswith("ee["))
+        s.free_state(state)
+    finally:
+        s.free()
+
+
 @pytest.mark.parametrize("version", (2, 3))
 def test_plant_refusals(fmus, version):
     path = str(fmus["UVMSPlant", version])

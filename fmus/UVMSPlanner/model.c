@@ -26,9 +26,9 @@ int model_output_stale(const ModelCore *c, unsigned vr)
     return c->ee_stale && vr >= VR_ee_d_FIRST && vr < VR_ee_d_FIRST + N_ee_d;
 }
 
-FmuStatus model_refresh(ModelData *d, ModelCore *c, char *msg, size_t msg_len)
+FmuStatus model_refresh(ModelData *d, ModelCore *c, unsigned vr, char *msg, size_t msg_len)
 {
-    (void)msg, (void)msg_len;
+    (void)vr, (void)msg, (void)msg_len;
     uvms_ee_position_ned(&c->chain, d->y.xi_d, d->y.ee_d);
     c->ee_stale = 0;
     return FMU_OK;

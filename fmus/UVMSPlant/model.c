@@ -68,29 +68,23 @@ static void current_bounds(const plant_current *p, double mean[3], double lo[3],
     hi[0] = p->speed_max, hi[1] = p->angle_bound, hi[2] = p->angle_bound;
 }
 
-/* every output from the true state at the current time, except the accelerations (nudot, qddot:
- * a full evaluation of the dynamics, computed when read: model_refresh) */
+/* every output from the true state at the current time, except those computed when read
+ * (model_refresh): the accelerations nudot, qddot (a full evaluation of the dynamics), the thrusts
+ * and their wrench (thrust, tau_thr: eight thrust-curve lookups), the current v_c and the
+ * end-effector position ee (forward kinematics). A master that does not read them does not pay. */
 static FmuStatus outputs(ModelData *d, ModelCore *c, char *msg, size_t msg_len)
 {
-    const int m = MODEL_M, nt = MODEL_N_THR;
+    const int m = MODEL_M;
     plant_outputs *y = &d->y;
-    double xi[UVMS_MAX_N];
     (void)msg, (void)msg_len;
-    uvms_current_ned(c->cur[0], c->cur[1], c->cur[2], y->v_c);
-    for (int i = 0; i < nt; i++) y->thrust[i] = uvms_force_from_command(&c->pm.p, c->x.c_act[i]);
     for (int k = 0; k < 6; k++) {
-        y->tau_thr[k] = 0.0;
-        for (int i = 0; i < nt; i++) y->tau_thr[k] += c->pm.B[k][i] * y->thrust[i];
         y->eta_true[k] = c->x.eta[k];
         y->nu_true[k] = c->x.nu[k];
-        xi[k] = c->x.eta[k];
     }
     for (int j = 0; j < m; j++) {
         y->q_true[j] = c->x.q[j];
         y->qdot_true[j] = c->x.qd[j];
-        xi[6 + j] = c->x.q[j];
     }
-    uvms_ee_position_ned(&c->pm.chain, xi, y->ee);
     /* measurement noise: always the same number of draws, in the order eta, nu, q, qdot (none at
      * all when every standard deviation is 0: the stream is then never used) */
     int noisy = d->noise.q != 0.0 || d->noise.qdot != 0.0;
@@ -107,26 +101,58 @@ static FmuStatus outputs(ModelData *d, ModelCore *c, char *msg, size_t msg_len)
         for (int j = 0; j < m; j++) y->qdot[j] = y->qdot_true[j] + d->noise.qdot * rng_normal(&c->rng_noise);
     }
     memcpy(c->tau_q_held, d->u.tau_q, sizeof c->tau_q_held);
-    c->accel_stale = 1;
+    c->stale = PLANT_STALE_ALL;
     return FMU_OK;
+}
+
+/* the group of lazy outputs vr belongs to (0: not a lazy output) */
+static unsigned lazy_group(unsigned vr)
+{
+    if (vr >= VR_nudot_FIRST && vr < VR_nudot_FIRST + N_nudot) return PLANT_STALE_ACCEL;
+    if (vr >= VR_qddot_FIRST && vr < VR_qddot_FIRST + N_qddot) return PLANT_STALE_ACCEL;
+    if (vr >= VR_thrust_FIRST && vr < VR_thrust_FIRST + N_thrust) return PLANT_STALE_THRUST;
+    if (vr >= VR_tau_thr_FIRST && vr < VR_tau_thr_FIRST + N_tau_thr) return PLANT_STALE_THRUST;
+    if (vr >= VR_v_c_FIRST && vr < VR_v_c_FIRST + N_v_c) return PLANT_STALE_CURRENT;
+    if (vr >= VR_ee_FIRST && vr < VR_ee_FIRST + N_ee) return PLANT_STALE_EE;
+    return 0;
 }
 
 int model_output_stale(const ModelCore *c, unsigned vr)
 {
-    return c->accel_stale && vr >= VR_nudot_FIRST && vr < VR_qddot_FIRST + N_qddot;
+    return (c->stale & lazy_group(vr)) != 0;
 }
 
-/* nudot, qddot: the dynamics at the current state with the inputs of the last step held (as if
- * computed at the end of that step: inputs set since do not change them) */
-FmuStatus model_refresh(ModelData *d, ModelCore *c, char *msg, size_t msg_len)
+/* the lazy outputs of vr's group at the current state: nudot, qddot are the dynamics with the
+ * inputs of the last step held (as if computed at the end of that step: inputs set since do not
+ * change them); thrust, tau_thr those of the actuator state; v_c the current's state in NED; ee the
+ * forward kinematics of the true pose */
+FmuStatus model_refresh(ModelData *d, ModelCore *c, unsigned vr, char *msg, size_t msg_len)
 {
-    double zetadot[UVMS_MAX_N], thrust[UVMS_MAX_THRUSTERS];
+    const int m = MODEL_M, nt = MODEL_N_THR;
     plant_outputs *y = &d->y;
-    if (uvms_plant_dynamics(&c->pm, &c->x, c->tau_q_held, y->v_c, zetadot, thrust, msg, msg_len))
-        return FMU_ERROR;
-    for (int k = 0; k < 6; k++) y->nudot[k] = zetadot[k];
-    for (int j = 0; j < MODEL_M; j++) y->qddot[j] = zetadot[6 + j];
-    c->accel_stale = 0;
+    unsigned g = lazy_group(vr);
+    if (g == PLANT_STALE_ACCEL) {
+        double zetadot[UVMS_MAX_N], thrust[UVMS_MAX_THRUSTERS], v_c[3];
+        uvms_current_ned(c->cur[0], c->cur[1], c->cur[2], v_c);
+        if (uvms_plant_dynamics(&c->pm, &c->x, c->tau_q_held, v_c, zetadot, thrust, msg, msg_len))
+            return FMU_ERROR;
+        for (int k = 0; k < 6; k++) y->nudot[k] = zetadot[k];
+        for (int j = 0; j < m; j++) y->qddot[j] = zetadot[6 + j];
+    } else if (g == PLANT_STALE_THRUST) {
+        for (int i = 0; i < nt; i++) y->thrust[i] = uvms_force_from_command(&c->pm.p, c->x.c_act[i]);
+        for (int k = 0; k < 6; k++) {
+            y->tau_thr[k] = 0.0;
+            for (int i = 0; i < nt; i++) y->tau_thr[k] += c->pm.B[k][i] * y->thrust[i];
+        }
+    } else if (g == PLANT_STALE_CURRENT) {
+        uvms_current_ned(c->cur[0], c->cur[1], c->cur[2], y->v_c);
+    } else if (g == PLANT_STALE_EE) {
+        double xi[UVMS_MAX_N];
+        for (int k = 0; k < 6; k++) xi[k] = c->x.eta[k];
+        for (int j = 0; j < m; j++) xi[6 + j] = c->x.q[j];
+        uvms_ee_position_ned(&c->pm.chain, xi, y->ee);
+    }
+    c->stale &= ~g;
     return FMU_OK;
 }
 

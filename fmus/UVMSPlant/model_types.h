@@ -46,12 +46,20 @@ typedef struct {
     uvms_plant_state x;  /* the true state */
     double cur[3];       /* current state (Vc m/s, alpha_c rad, beta_c rad) */
     plant_rng rng_current, rng_noise;
-    int accel_stale;     /* nudot, qddot not yet computed at the current time (model_refresh) */
+    unsigned stale;      /* PLANT_STALE_* groups not yet computed at the current time (model_refresh) */
     double tau_q_held[UVMS_MAX_JOINTS]; /* the joint torques of the last step, for model_refresh */
 } ModelCore;
 
+/* the outputs computed when read, by group (model.c: model_refresh) */
+#define PLANT_STALE_ACCEL 1u   /* nudot, qddot */
+#define PLANT_STALE_THRUST 2u  /* thrust, tau_thr */
+#define PLANT_STALE_CURRENT 4u /* v_c */
+#define PLANT_STALE_EE 8u      /* ee */
+#define PLANT_STALE_ALL 15u
+
 #define MODEL_LAZY_OUTPUTS 1
-/* the value references model_output_stale() may answer 1 for (a cheap test before the call) */
-#define MODEL_LAZY_VR(vr) ((vr) >= VR_nudot_FIRST && (vr) < VR_qddot_FIRST + N_qddot)
+/* the value references model_output_stale() may answer 1 for (a cheap test before the call; a
+ * superset would only cost calls): the groups above are the outputs thrust .. ee, in table order */
+#define MODEL_LAZY_VR(vr) ((vr) >= VR_thrust_FIRST && (vr) < VR_ee_FIRST + N_ee)
 
 #endif

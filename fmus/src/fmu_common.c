@@ -106,6 +106,19 @@ FmuStatus fmu_set_debug_logging(FmuInstance *inst, int on, size_t n, const char 
 }
 
 /* ------------------------------------------------------------------------------ instance */
+/* the n offsets (in table order) as runs of adjacent doubles: how many runs */
+static unsigned make_runs(const size_t *off, unsigned n, FmuRun *runs)
+{
+    unsigned k = 0;
+    for (unsigned i = 0; i < n; i++) {
+        if (k > 0 && off[i] == runs[k - 1].offset + runs[k - 1].count * sizeof(double))
+            runs[k - 1].count++;
+        else
+            runs[k++] = (FmuRun){off[i], 1};
+    }
+    return k;
+}
+
 FmuInstance *fmu_instantiate(const char *name, const char *token, int fmi_version, int logging_on,
                              FmuLogger logger, const void *cb_data, void (*cb_fn)(void), void *env)
 {
@@ -131,6 +144,8 @@ FmuInstance *fmu_instantiate(const char *name, const char *token, int fmi_versio
         return NULL;
     }
     fmu_start_values(&inst->s.d);
+    inst->n_runs_in = make_runs(fmu_real_inputs_offset, fmu_real_inputs_count, inst->runs_in);
+    inst->n_runs_out = make_runs(fmu_real_outputs_offset, fmu_real_outputs_count, inst->runs_out);
     inst->s.state = FMU_ST_INSTANTIATED;
     fmu_log(inst, FMU_OK, FMU_LOG_EVENTS, "Instantiate: %s %s (FMI %d)", MODEL_IDENTIFIER_STRING,
             INSTANTIATION_TOKEN, fmi_version);
@@ -197,14 +212,35 @@ static FmuStatus check_parameters(FmuInstance *inst)
     return FMU_OK;
 }
 
+/* 0 if every double of the runs is finite, else NaN: the sum times 0 (a NaN or an infinity makes
+ * it NaN; so does a sum that overflows, after which the element-wise pass finds nothing) */
+static double runs_probe(const char *base, const FmuRun *runs, unsigned n_runs)
+{
+    double s0 = 0.0, s1 = 0.0;
+    for (unsigned r = 0; r < n_runs; r++) {
+        const double *x = (const double *)(base + runs[r].offset);
+        unsigned k = 0, n = runs[r].count;
+        for (; k + 1 < n; k += 2) {
+            s0 += x[k];
+            s1 += x[k + 1];
+        }
+        if (k < n) s0 += x[k];
+    }
+    return (s0 + s1) * 0.0;
+}
+
 /* every Real input (or output) finite. The message's context is `where`, or "DoStep at t = <t>"
- * when where is NULL, formatted on failure only (doStep is a hot path). */
+ * when where is NULL, formatted on failure only (doStep is a hot path: one add per value, the
+ * element-wise pass only after a probe that is not 0) */
 static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const char *where, double t)
 {
     const unsigned *vrs = causality == FMU_INPUT ? fmu_real_inputs : fmu_real_outputs;
     const size_t *off = causality == FMU_INPUT ? fmu_real_inputs_offset : fmu_real_outputs_offset;
     unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
     const char *base = (const char *)&inst->s.d;
+    if (causality == FMU_INPUT ? runs_probe(base, inst->runs_in, inst->n_runs_in) == 0.0
+                               : runs_probe(base, inst->runs_out, inst->n_runs_out) == 0.0)
+        return FMU_OK;
     for (unsigned i = 0; i < n; i++) {
         double x = *(const double *)(base + off[i]);
         if (!isfinite(x)) {
@@ -321,48 +357,63 @@ static FmuStatus settable(FmuInstance *inst, const char *fn, unsigned vr)
     return FMU_OK;
 }
 
+#ifdef MODEL_LAZY_OUTPUTS
+/* compute the lazy output vr's group (model_refresh), the message naming vr on failure */
+static FmuStatus refresh(FmuInstance *inst, unsigned vr)
+{
+    char where[96];
+    inst->msg[0] = '\0';
+    FmuStatus st = model_refresh(&inst->s.d, &inst->s.core, vr, inst->msg, sizeof inst->msg);
+    if (st != FMU_OK || inst->msg[0]) {
+        snprintf(where, sizeof where, "GetReal '%s' at t = %.17g", fmu_vars[vr].name, inst->s.d.time);
+        st = report(inst, st, where, inst->msg);
+    }
+    if (st >= FMU_ERROR) inst->s.state = FMU_ST_ERROR;
+    return st;
+}
+#endif
+
 FmuStatus fmu_get_real(FmuInstance *inst, unsigned vr, double *value)
 {
     FmuStatus st = lookup(inst, "GetReal", vr, FMU_REAL);
 #ifdef MODEL_LAZY_OUTPUTS
-    if (st == FMU_OK && model_output_stale(&inst->s.core, vr)) {
-        char where[96];
-        inst->msg[0] = '\0';
-        snprintf(where, sizeof where, "GetReal '%s' at t = %.17g", fmu_vars[vr].name, inst->s.d.time);
-        st = report(inst, model_refresh(&inst->s.d, &inst->s.core, inst->msg, sizeof inst->msg), where,
-                    inst->msg);
-        if (st >= FMU_ERROR) {
-            inst->s.state = FMU_ST_ERROR;
-            return st;
-        }
-    }
+    if (st == FMU_OK && model_output_stale(&inst->s.core, vr) && (st = refresh(inst, vr)) >= FMU_ERROR)
+        return st;
 #endif
-    if (st == FMU_OK) *value = *real_at(&inst->s.d, vr);
+    if (st < FMU_ERROR) *value = *real_at(&inst->s.d, vr);
     return st;
 }
 
 /* GetReal / SetReal of n values: one pass that copies while every value reference is a Real in
  * range (and, for a set, an input: settable in any state but Terminated and Error, which the state
- * machine already excludes) and no lazy output is stale; at the first one that is not, the rest
- * goes through fmu_get_real / fmu_set_real, which refresh, check and name the variable. The result
- * is the element-wise loop's, in ~10 instructions per value instead of ~40. */
+ * machine already excludes), computing a stale lazy output's group when it comes; at the first
+ * value reference that is not, the rest goes through fmu_get_real / fmu_set_real, which check and
+ * name the variable. The result is the element-wise loop's, in ~8 instructions per value instead
+ * of ~40. */
 FmuStatus fmu_get_reals(FmuInstance *inst, const unsigned *vr, size_t n, double *value)
 {
     const char *base = (const char *)&inst->s.d;
+    FmuStatus worst = FMU_OK;
     size_t i = 0;
     for (; i < n; i++) {
         unsigned r = vr[i];
-        if (r >= N_VARIABLES || fmu_vars[r].type != FMU_REAL) break;
+        int o;
+        if (r >= N_VARIABLES || (o = fmu_real_get_offset[r]) < 0) break;
 #ifdef MODEL_LAZY_OUTPUTS
-        if (MODEL_LAZY_VR(r) && model_output_stale(&inst->s.core, r)) break;
+        if (MODEL_LAZY_VR(r) && model_output_stale(&inst->s.core, r)) {
+            FmuStatus st = refresh(inst, r);
+            if (st >= FMU_ERROR) return st;
+            worst = fmu_worst(worst, st);
+        }
 #endif
-        value[i] = *(const double *)(base + fmu_vars[r].offset);
+        value[i] = *(const double *)(base + o);
     }
     for (; i < n; i++) {
         FmuStatus st = fmu_get_real(inst, vr[i], &value[i]);
-        if (st != FMU_OK) return st;
+        if (st >= FMU_ERROR) return st;
+        worst = fmu_worst(worst, st);
     }
-    return FMU_OK;
+    return worst;
 }
 
 FmuStatus fmu_set_reals(FmuInstance *inst, const unsigned *vr, size_t n, const double *value)
@@ -371,8 +422,9 @@ FmuStatus fmu_set_reals(FmuInstance *inst, const unsigned *vr, size_t n, const d
     size_t i = 0;
     for (; i < n; i++) {
         unsigned r = vr[i];
-        if (r >= N_VARIABLES || fmu_vars[r].type != FMU_REAL || fmu_vars[r].causality != FMU_INPUT) break;
-        *(double *)(base + fmu_vars[r].offset) = value[i];
+        int o;
+        if (r >= N_VARIABLES || (o = fmu_real_set_offset[r]) < 0) break;
+        *(double *)(base + o) = value[i];
     }
     for (; i < n; i++) {
         FmuStatus st = fmu_set_real(inst, vr[i], value[i]);

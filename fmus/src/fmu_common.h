@@ -51,6 +51,12 @@ typedef struct {
     ModelCore core;
 } FmuSnapshot;
 
+/* a run of adjacent doubles in ModelData */
+typedef struct {
+    size_t offset;  /* of the first */
+    unsigned count; /* doubles */
+} FmuRun;
+
 typedef struct FmuInstance {
     char *name;
     int fmi_version; /* 2 or 3: for the state names in messages */
@@ -62,6 +68,10 @@ typedef struct FmuInstance {
     double start_time, stop_time;
     int stop_defined;
     FmuSnapshot s;
+    /* the Real inputs / outputs as runs of adjacent doubles (built at instantiation from the
+     * generated offsets), for the finiteness checks of every doStep */
+    FmuRun runs_in[N_REAL_INPUTS + 1], runs_out[N_REAL_OUTPUTS + 1];
+    unsigned n_runs_in, n_runs_out;
     char msg[1024]; /* scratch for model messages */
 } FmuInstance;
 

@@ -25,15 +25,16 @@ FmuStatus model_step(ModelData *d, ModelCore *c, double t, double dt, char *msg,
 
 /* Outputs that cost a model evaluation may be computed on demand. A model whose model_types.h
  * defines MODEL_LAZY_OUTPUTS provides these two: model_output_stale() says whether the output vr
- * is one of them and not computed since the last step; model_refresh() computes them (same
- * contract as model_step: msg names the variable and the value on failure). GetReal / GetFloat64
+ * is one of them and not computed since the last step; model_refresh() computes the group of lazy
+ * outputs vr belongs to (same contract as model_step: msg names the variable and the value on
+ * failure). GetReal / GetFloat64
  * call model_refresh() before reading a stale output, so an importer always reads the values at
  * the current time; masters that never read them do not pay for them. MODEL_LAZY_VR(vr) (a macro
  * of model_types.h) is 1 for the value references model_output_stale() may answer 1 for, so that
  * reading the others costs no call. */
 #ifdef MODEL_LAZY_OUTPUTS
 int model_output_stale(const ModelCore *c, unsigned vr);
-FmuStatus model_refresh(ModelData *d, ModelCore *c, char *msg, size_t msg_len);
+FmuStatus model_refresh(ModelData *d, ModelCore *c, unsigned vr, char *msg, size_t msg_len);
 #endif
 
 #endif

@@ -6,7 +6,8 @@
  *   config.h      MODEL_IDENTIFIER, INSTANTIATION_TOKEN, VR_* macros, the plain ModelData struct
  *                 (every variable, no pointers: saving a state is a copy)
  *   model_vars.c  fmu_vars[] (name, type, causality, variability, rule and offset of every value
- *                 reference; vr == index), the Real input / output index lists and fmu_start_values()
+ *                 reference; vr == index), the Real input / output index lists (and their runs),
+ *                 the fast-pass offset tables and fmu_start_values()
  * Generated files are build products, never edited or committed.
  */
 #ifndef FMU_VARS_H
@@ -41,6 +42,9 @@ extern const FmuVar fmu_vars[N_VARIABLES];
 extern const unsigned fmu_real_inputs[], fmu_real_inputs_count;
 extern const unsigned fmu_real_outputs[], fmu_real_outputs_count;
 extern const size_t fmu_real_inputs_offset[], fmu_real_outputs_offset[];
+/* by value reference: the offset in ModelData of a Real (fmu_real_get_offset) or of a Real input
+ * (fmu_real_set_offset), -1 for any other variable (GetReal / SetReal's fast pass) */
+extern const int fmu_real_get_offset[N_VARIABLES], fmu_real_set_offset[N_VARIABLES];
 
 /* memset 0, then the start value of every variable that has one (and the structural sizes) */
 void fmu_start_values(ModelData *d);

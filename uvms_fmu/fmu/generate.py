@@ -202,7 +202,9 @@ def config_h(t: FMUTable) -> str:
     L += [f'#include "{h}"' for h in t.c_includes]
     L += ["", f"#define MODEL_IDENTIFIER {t.model_identifier}",
           f'#define MODEL_IDENTIFIER_STRING "{t.model_identifier}"',
-          f'#define INSTANTIATION_TOKEN "{t.token}"', f"#define N_VARIABLES {len(t.variables)}"]
+          f'#define INSTANTIATION_TOKEN "{t.token}"', f"#define N_VARIABLES {len(t.variables)}",
+          f"#define N_REAL_INPUTS {sum(v.type == 'Real' and v.causality == 'input' for v in t.variables)}",
+          f"#define N_REAL_OUTPUTS {sum(v.type == 'Real' and v.causality == 'output' for v in t.variables)}"]
     for k, val in sorted(t.sizes.items()):
         L.append(f"#define MODEL_{k.upper()} {val}")
     L += ["", "/* value references */"]
@@ -243,6 +245,11 @@ def model_vars_c(t: FMUTable) -> str:
         L.append(f"const unsigned {arr}[{len(vrs) or 1}] = {{{', '.join(map(str, vrs or [0]))}}};")
         L.append(f"const size_t {arr}_offset[{len(offs) or 1}] = {{{', '.join(offs or ['0'])}}};")
         L.append(f"const unsigned {arr}_count = {len(vrs)};")
+    # GetReal / SetReal's fast pass: the offset of every Real (of every Real input), else -1
+    for arr, ok in (("fmu_real_get_offset", lambda v: v.type == "Real"),
+                    ("fmu_real_set_offset", lambda v: v.type == "Real" and v.causality == "input")):
+        offs = [f"(int)offsetof(ModelData, {v.c_field})" if ok(v) else "-1" for v in t.variables]
+        L.append(f"const int {arr}[N_VARIABLES] = {{{', '.join(offs)}}};")
     L += ["", "void fmu_start_values(ModelData *d)", "{", "    memset(d, 0, sizeof *d);"]
     for v in t.variables:
         if v.start is None:
