@@ -217,7 +217,7 @@ class BenchTap:
 # --------------------------------------------------------------------------- one run
 def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool, esc_hz: float,
              fifo: bool = False, joint_hz: float | None = None, profile: Path | None = None,
-             wait: str = "sleep") -> dict:
+             wait: str = "sleep", max_catch_up: int = 5) -> dict:
     import socket
 
     from gateway import busio
@@ -235,6 +235,7 @@ def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool
     d["fmu"]["path"] = str(fmu)
     d["rates"]["loop_hz"] = rate
     d["rates"]["wait"] = wait
+    d["rates"]["max_catch_up"] = max_catch_up
     if joint_hz is not None and joint_hz < rate:
         d["joint_command"]["rate_hz"] = joint_hz
     d["safety"]["esc_timeout"] = 0.5
@@ -308,6 +309,7 @@ def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool
                 esc_frames.append((cid, data, esc_hz))
     return {"rate": rate, "record": record, "seconds": wall, "cycles": cycles, "achieved_hz": cycles / wall,
             "armed": armed and armed_at_end, "overruns": d_stats.get("overruns", 0),
+            "ticks_dropped": d_stats.get("ticks_dropped", 0),
             "fmu_steps": d_stats.get("fmu_steps", 0), "esc_status": d_stats.get("esc_status", 0),
             "can_frames_rx": d_stats.get("can_frames", 0), "can_errors": d_stats.get("can_errors", 0),
             "jitter_us": [pct(jitter, 50) / 1e3, pct(jitter, 99) / 1e3, max(jitter) / 1e3],
@@ -360,6 +362,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sched", choices=("default", "fifo"), default="default",
                     help="fifo: run the gateway (priority 50) and the sender (40) under SCHED_FIFO, as a "
                          "vehicle computer would run its gateway")
+    ap.add_argument("--max-catch-up", type=int, default=5,
+                    help="rates.max_catch_up of the gateway (0: a late cycle's missed ticks are dropped)")
     ap.add_argument("--wait", choices=("sleep", "spin"), default="sleep",
                     help="rates.wait of the gateway between cycles (spin: busy-wait, one core at 100 %%)")
     ap.add_argument("--profile", type=Path, default=None,
@@ -382,7 +386,7 @@ def main(argv=None) -> int:
           f"{'every cycle' if args.joint_hz is None else f'at most {args.joint_hz:g} Hz'}; "
           f"{args.seconds:g} s measured per row after 1 s of warm-up; "
           f"scheduling: {'SCHED_FIFO (gateway 50, sender 40)' if args.sched == 'fifo' else 'default (SCHED_OTHER, nice 0)'}; "
-          f"gateway rates.wait = {args.wait}\n")
+          f"gateway rates.wait = {args.wait}, rates.max_catch_up = {args.max_catch_up}\n")
     runs = [(float(r), False) for r in args.rates.split(",")]
     if args.record:
         runs.append((1000.0, True))
@@ -390,8 +394,9 @@ def main(argv=None) -> int:
     if fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
     results = [run_rate(r, args.seconds, args.can, fmu, rec, args.esc_hz, fifo, args.joint_hz,
-                        args.profile if i == 0 else None, args.wait) for i, (r, rec) in enumerate(runs)]
-    hdr = (f"{'rate':>10s} {'achieved':>9s} {'armed':>6s} {'overruns':>8s} {'CPU':>5s} | "
+                        args.profile if i == 0 else None, args.wait, args.max_catch_up)
+               for i, (r, rec) in enumerate(runs)]
+    hdr = (f"{'rate':>10s} {'achieved':>9s} {'armed':>6s} {'overruns':>8s} {'dropped':>7s} {'CPU':>5s} | "
            f"{'jitter p50/p99/max us':>22s} | {'loop p50/p99/max us':>20s} | "
            f"{'latency gw p50/p99/max us':>26s} | {'end-to-end p50/p99/max us':>26s}")
     print(hdr)
@@ -400,7 +405,7 @@ def main(argv=None) -> int:
     for r in results:
         name = f"{r['rate']:g} Hz" + (" rec" if r["record"] else "")
         armed = r["fmu_steps"] / max(1, r["cycles"])
-        print(f"{name:>10s} {r['achieved_hz']:9.1f} {armed:6.1%} {r['overruns']:8d} "
+        print(f"{name:>10s} {r['achieved_hz']:9.1f} {armed:6.1%} {r['overruns']:8d} {r['ticks_dropped']:7d} "
               f"{r['cpu']:5.0%} | {f3(r['jitter_us']):>22s} | {f3(r['loop_us']):>20s} | "
               f"{f3(r['lat_gw_us']):>26s} | {f3(r['lat_e2e_us']):>26s}")
     print()

@@ -103,6 +103,9 @@ class RatesConfig:
     node_status_hz: float
     status_hz: float  # UVMS_CONTROLLER_STATUS and HEARTBEAT on MAVLink
     wait: str = "sleep"  # between cycles: "sleep" (the thread blocks) or "spin" (busy-waits)
+    # after a late cycle, the most missed ticks run back to back to get back on the schedule;
+    # ticks missed beyond that are dropped (stats ticks_dropped)
+    max_catch_up: int = 5
 
     @property
     def period(self) -> float:
@@ -347,14 +350,15 @@ def parse_config(data: dict, source: str = "<config>", base_dir: Path | None = N
 
     # [rates]
     rt = r.table(data, "rates")
-    r.unknown(rt, ("loop_hz", "node_status_hz", "status_hz", "wait"), "rates.")
+    r.unknown(rt, ("loop_hz", "node_status_hz", "status_hz", "wait", "max_catch_up"), "rates.")
     loop_hz = r.get(rt, "loop_hz", "rates.", "float", lo=1, hi=1000)
     wait = r.get(rt, "wait", "rates.", "str", "sleep")
     if wait not in WAIT_MODES:
         raise r.err("rates.wait", f"one of {list(WAIT_MODES)}", wait)
     rates = RatesConfig(loop_hz,
                         r.get(rt, "node_status_hz", "rates.", "float", 1.0, lo=1, hi=min(loop_hz, 500)),
-                        r.get(rt, "status_hz", "rates.", "float", 1.0, lo=0.1, hi=loop_hz), wait)
+                        r.get(rt, "status_hz", "rates.", "float", 1.0, lo=0.1, hi=loop_hz), wait,
+                        r.get(rt, "max_catch_up", "rates.", "int", 5, lo=0, hi=1000))
     _check_step(r, params, "fmu.parameters.h", rates)
 
     # [safety]

@@ -98,7 +98,7 @@ class Gateway:
         self.stats = {"cycles": 0, "can_frames": 0, "can_rejected": 0, "can_errors": 0,
                       "can_echo": 0, "esc_status": 0, "mav_messages": 0, "mav_errors": 0, "sensor_rejected": 0,
                       "mav_outages": 0, "mav_reopens": 0, "mav_reopen_failures": 0,
-                      "arm_denied": 0, "overruns": 0, "fmu_steps": 0,
+                      "arm_denied": 0, "overruns": 0, "ticks_dropped": 0, "fmu_steps": 0,
                       "goals": 0, "goal_denied": 0, "goal_rejected": 0,
                       "signing_rejected_commands": 0, "signing_rejected_goals": 0, "signing_rejected_other": 0}
         # set point, goals, hold (gateway/goals.py); the set point is read from the FMU at configure()
@@ -236,8 +236,15 @@ class Gateway:
 
     # ----------------------------------------------------------------------------- the loop
     def run(self, cycles: int | None = None) -> None:
-        """cycle() at rates.loop_hz (monotonic clock) until stop(), shutdown() or ``cycles``."""
+        """cycle() at rates.loop_hz (monotonic clock) until stop(), shutdown() or ``cycles``.
+
+        The ticks are t0 + k / loop_hz. A cycle that ends after the next tick is an overrun
+        (stats overruns): the ticks already due then run back to back, up to rates.max_catch_up
+        of them beyond the next one; any more are dropped (stats ticks_dropped) and the loop goes
+        on from the next tick of the same schedule. So the FMU's time keeps up with the clock
+        through short stalls, and a long stall is not followed by a burst of cycles."""
         period = self.config.rates.period
+        max_catch_up = self.config.rates.max_catch_up
         spin = self.config.rates.wait == "spin"
         clock = time.monotonic
         yield_cpu = getattr(os, "sched_yield", lambda: None)
@@ -258,8 +265,10 @@ class Gateway:
                     time.sleep(delay)
             else:
                 self.stats["overruns"] += 1
-                if delay < -period:  # more than a period late: do not try to catch up
-                    t_next = time.monotonic()
+                behind = int(-delay / period)  # ticks missed after the one due now
+                if behind > max_catch_up:
+                    t_next += (behind - max_catch_up) * period
+                    self.stats["ticks_dropped"] += behind - max_catch_up
 
     def stop(self) -> None:
         self._stop = True

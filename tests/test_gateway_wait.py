@@ -46,3 +46,65 @@ def test_run_keeps_the_schedule_in_both_modes(tmp_path, fmu, wait):
     finally:
         gw.shutdown()
         bus.shutdown()
+
+
+class _Stalling(Gateway):
+    """The real gateway; one cycle (number `at`) takes `stall` s longer, as a descheduled process
+    would. Records when each cycle starts."""
+
+    def __init__(self, *a, at: int, stall: float, **kw):
+        super().__init__(*a, **kw)
+        self._stall_at, self._stall_s, self.starts = at, stall, []
+
+    def cycle(self, now):
+        self.starts.append(now)
+        out = super().cycle(now)
+        if len(self.starts) == self._stall_at:
+            time.sleep(self._stall_s)
+        return out
+
+
+def _stalled_run(tmp_path, fmu, max_catch_up: int | None):
+    p = write_config(tmp_path, fmu, loop_hz=200)
+    if max_catch_up is not None:
+        p.write_text(p.read_text().replace("[rates]\n", f"[rates]\nmax_catch_up = {max_catch_up}\n", 1))
+    bus = can.Bus(interface="virtual", channel=f"wait_{uuid.uuid4().hex}")
+    gw = _Stalling(load_config(p), bus=bus, at=10, stall=0.040)  # 8 periods of 5 ms
+    gw.configure()
+    try:
+        gw.run(cycles=60)
+        return gw.stats, gw.starts
+    finally:
+        gw.shutdown()
+        bus.shutdown()
+
+
+def test_max_catch_up_defaults_to_5_and_is_checked(tmp_path, fmu):
+    p = write_config(tmp_path, fmu)
+    assert load_config(p).rates.max_catch_up == 5
+    p.write_text(p.read_text().replace("[rates]\n", "[rates]\nmax_catch_up = -1\n", 1))
+    with pytest.raises(ConfigError) as ei:
+        load_config(p)
+    assert "rates.max_catch_up" in str(ei.value) and "-1" in str(ei.value)
+
+
+def test_a_stall_is_caught_up_on_the_same_schedule(tmp_path, fmu):
+    """A cycle 40 ms late at 200 Hz: the 8 missed ticks run back to back, then the loop is back on
+    t0 + k / loop_hz: the FMU's time keeps up with the clock."""
+    stats, starts = _stalled_run(tmp_path, fmu, max_catch_up=10)
+    period = 0.005
+    assert stats["cycles"] == 60 and stats["ticks_dropped"] == 0 and stats["overruns"] >= 1
+    burst = [b - a for a, b in zip(starts[10:17], starts[11:18])]
+    assert max(burst) < period / 2, burst  # back to back
+    late = starts[40] - (starts[0] + 40 * period)
+    assert abs(late) < period, late  # on the original schedule
+
+
+def test_a_stall_longer_than_max_catch_up_drops_the_rest(tmp_path, fmu):
+    stats, starts = _stalled_run(tmp_path, fmu, max_catch_up=2)
+    period = 0.005
+    # 40 ms late: ~7 ticks missed after the next one, 2 of them caught up, the rest dropped
+    assert stats["ticks_dropped"] >= 4, stats
+    assert starts[-1] - starts[0] >= (59 + stats["ticks_dropped"]) * period - period / 2
+    burst = [b - a for a, b in zip(starts[10:12], starts[11:13])]
+    assert max(burst) < period / 2, burst  # the caught-up ticks: back to back
