@@ -12,6 +12,9 @@ telemetry. The gateway's bus is the production one (``gateway.busio.open_bus``: 
 Measured by a tap on the gateway's hooks (gateway/recording.py protocol), CLOCK_MONOTONIC:
 
 * period: between consecutive cycle starts; jitter = |period - nominal| (p50, p99, max);
+* achieved: cycles / measured time; the worst 1 s and 100 ms windows: the fewest cycles that start
+  in any window of that length (how "sustained" the rate is, stalls included); overruns: cycles
+  that ended after the next tick; dropped: ticks missed beyond rates.max_catch_up;
 * loop time: cycle start -> end (read, FMU step, write);
 * latency, gateway: the cycle's read of the ATTITUDE -> the last RawCommand frame's send() returned;
 * latency, end to end: the sender's send time of that ATTITUDE -> the same; it includes the wait
@@ -215,6 +218,22 @@ class BenchTap:
 
 
 # --------------------------------------------------------------------------- one run
+def worst_window(starts, width_ns: float) -> int:
+    """The fewest cycle starts in any window [s, s + width) that begins at a start and ends within
+    the run (the run's own length if it is shorter than width)."""
+    if not starts:
+        return 0
+    n, j, worst = len(starts), 0, None
+    end = starts[-1]
+    for i in range(n):
+        if starts[i] + width_ns > end and worst is not None:
+            break
+        while j < n and starts[j] < starts[i] + width_ns:
+            j += 1
+        worst = j - i if worst is None else min(worst, j - i)
+    return worst
+
+
 def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool, esc_hz: float,
              fifo: bool = False, joint_hz: float | None = None, profile: Path | None = None,
              wait: str = "sleep", max_catch_up: int = 5) -> dict:
@@ -299,6 +318,7 @@ def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool
     periods = [b - a for a, b in zip(tap.starts, tap.starts[1:])]
     jitter = [abs(p - nominal) for p in periods]
     cycles = len(tap.starts)
+    worst = {w: worst_window(tap.starts, w * 1e9) for w in (1.0, 0.1)}
     d_stats = {k: gw.stats[k] - stats0.get(k, 0) for k in gw.stats}
     gw_frames = [(cid, data, n / wall) for (cid, data), n in tap.tx.items()]
     esc_frames = []
@@ -309,7 +329,7 @@ def run_rate(rate: float, seconds: float, can_mode: str, fmu: Path, record: bool
                 esc_frames.append((cid, data, esc_hz))
     return {"rate": rate, "record": record, "seconds": wall, "cycles": cycles, "achieved_hz": cycles / wall,
             "armed": armed and armed_at_end, "overruns": d_stats.get("overruns", 0),
-            "ticks_dropped": d_stats.get("ticks_dropped", 0),
+            "ticks_dropped": d_stats.get("ticks_dropped", 0), "worst_window": worst,
             "fmu_steps": d_stats.get("fmu_steps", 0), "esc_status": d_stats.get("esc_status", 0),
             "can_frames_rx": d_stats.get("can_frames", 0), "can_errors": d_stats.get("can_errors", 0),
             "jitter_us": [pct(jitter, 50) / 1e3, pct(jitter, 99) / 1e3, max(jitter) / 1e3],
@@ -408,6 +428,12 @@ def main(argv=None) -> int:
         print(f"{name:>10s} {r['achieved_hz']:9.1f} {armed:6.1%} {r['overruns']:8d} {r['ticks_dropped']:7d} "
               f"{r['cpu']:5.0%} | {f3(r['jitter_us']):>22s} | {f3(r['loop_us']):>20s} | "
               f"{f3(r['lat_gw_us']):>26s} | {f3(r['lat_e2e_us']):>26s}")
+    print()
+    for r in results:
+        name = f"{r['rate']:g} Hz" + (" rec" if r["record"] else "")
+        w1, w01 = r["worst_window"][1.0], r["worst_window"][0.1]
+        print(f"{name:>10s} cycles in the worst 1 s window: {w1} ({w1 / r['rate']:.1%} of the rate); "
+              f"in the worst 100 ms window: {w01} ({w01 / (0.1 * r['rate']):.1%})")
     print()
     print(f"{'rate':>10s} {'frames/s':>9s} | {'gateway load 500k / 1M':>24s} | {'+ ESC telemetry 500k / 1M':>26s}"
           f" | {'worst-case stuffing 500k / 1M':>30s}")
