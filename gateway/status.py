@@ -90,7 +90,7 @@ def status_fields(gw, monitor: LoopMonitor | None = None, recorder=None) -> dict
          "can_rx": st.get("can_frames", 0),
          "can_rej": st.get("can_rejected", 0), "can_err": st.get("can_errors", 0),
          "mav_rx": st.get("mav_messages", 0), "mav_err": st.get("mav_errors", 0),
-         "overruns": st.get("overruns", 0), "failed_escs": sorted(getattr(gw, "failed_escs", ()) or ()),
+         "overruns": st.get("overruns", 0), "dropped": st.get("ticks_dropped", 0), "failed_escs": sorted(getattr(gw, "failed_escs", ()) or ()),
          "bus": None, "outages": 0, "recorded": None}
     bus = getattr(gw, "bus", None)
     if bus is not None and hasattr(bus, "counters"):
@@ -124,7 +124,7 @@ def format_status(f: dict, width: int | None = None) -> str:
     parts.append(f"MAV rx {f['mav_rx']} err {f['mav_err']}")
     if f["failed_escs"]:
         parts.append("ESC failed " + ",".join(str(i) for i in f["failed_escs"]))
-    parts.append(f"overruns {f['overruns']}")
+    parts.append(f"overruns {f['overruns']}" + (f" (dropped {f['dropped']})" if f.get("dropped") else ""))
     if f["recorded"] is not None:
         parts.append(f"rec {f['recorded']}")
     line = " | ".join(parts)

@@ -53,6 +53,7 @@ def test_format_status():
                                  bus="down", outages=2, failed_escs=[3], recorded=17))
     assert "FAILSAFE (stale input eta[4]" in line and "DOWN (outages 2)" in line
     assert "ESC failed 3" in line and line.endswith("rec 17")
+    assert "| overruns 3 (dropped 5) |" in format_status(_fields(dropped=5, recorded=1))
     assert len(format_status(_fields(), width=40)) <= 40
     assert error_kind("CAN send: BusDown('x')") == "CAN send"
 
