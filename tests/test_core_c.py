@@ -29,6 +29,7 @@ PRESETS = {"alpha5": load_uvms(), "bravo7_like": load_uvms(arm="bravo7_like")}
 N_STATES = 20
 REL = 1e-9
 ABS_RB = 1e-12
+_DP = C.POINTER(C.c_double)
 MAX_ERR: dict[str, float] = {}
 
 
@@ -346,6 +347,69 @@ def test_plant_trim_matches_simulate_trim_commands(lib, arm):
                                      msg, len(msg))
             assert rc == cp.OK, msg.value
             assert_rel("plant trim commands", c, trim_commands(model, eta, q, v_c))
+
+
+def test_plant_ee_position_ned_matches_numpy_and_the_chain_path(lib, arm):
+    """uvms_plant_ee_position_ned (the plant FMU's end-effector output, through the plant's joint
+    frames) against planner.ee_position_ned and the C chain path uvms_ee_position_ned, with a payload
+    too (it must not move the tool point); a non-finite xi gives E_NONFINITE."""
+    from uvms_fmu.planner import ee_position_ned
+
+    fn = lib.uvms_plant_ee_position_ned
+    fn.restype, fn.argtypes = C.c_int, [C.POINTER(cp.uvms_plant_model), _DP, _DP]
+    rng = np.random.default_rng(25)
+    for params in (PRESETS[arm], PRESETS[arm].with_payload(0.7)):
+        pm, ch, ref = plant_model_c(lib, params), chain_c(lib, params), build_chain(params)
+        for k in range(N_STATES):
+            eta, q, _, _ = random_state(params, rng, pitch_max=1.5 if k % 2 else 1.2)
+            if k == 0:
+                eta[:] = 0.0
+            xi = arr(np.concatenate((eta, q)))
+            p, p_chain = np.zeros(3), np.zeros(3)
+            assert fn(C.byref(pm), cp.dptr(xi), cp.dptr(p)) == cp.OK
+            lib.uvms_ee_position_ned(C.byref(ch), cp.dptr(xi), cp.dptr(p_chain))
+            assert_abs("plant EE position NED", p, ee_position_ned(ref, xi))
+            assert_abs("plant EE position NED vs chain path", p, p_chain)
+            assert np.any(p != ee_position_ned(ref, np.concatenate((eta, q + 0.1))))
+    # every angle through [-6.4, 6.4] (the plant's sines and cosines from a table of k / 8 up to 51 / 8,
+    # libm's beyond): roll, pitch, yaw and all joints at the same angle
+    for a in np.arange(-6.4, 6.4, 0.0291):
+        xi = arr(np.concatenate(([0.5, -1.0, 2.0], np.full(3 + params.n_joints, a))))
+        assert fn(C.byref(pm), cp.dptr(xi), cp.dptr(p)) == cp.OK
+        assert_abs("plant EE position NED (angle sweep)", p, ee_position_ned(ref, xi))
+    xi[7] = math.nan
+    assert fn(C.byref(pm), cp.dptr(xi), cp.dptr(p)) == cp.E_NONFINITE
+
+
+def test_plant_step_ee_equals_step_and_gives_the_new_ee_position(lib, arm):
+    """uvms_plant_step_ee: bitwise uvms_plant_step's new state, and the end-effector position there
+    (planner.ee_position_ned), for short steps and for steps that turn the angles by more than the
+    angle-sum range (1/64 rad)."""
+    from uvms_fmu.planner import ee_position_ned
+
+    fn = lib.uvms_plant_step_ee
+    fn.restype = C.c_int
+    fn.argtypes = [C.POINTER(cp.uvms_plant_model), C.POINTER(cp.uvms_plant_state), C.c_double, _DP, _DP,
+                   _DP, _DP, C.c_char_p, C.c_size_t]
+    params = PRESETS[arm]
+    pm, ref = plant_model_c(lib, params), build_chain(params)
+    m, nt = params.n_joints, params.vehicle.n_thrusters
+    rng = np.random.default_rng(26)
+    for k in range(N_STATES):
+        eta, q, nu, qd, c_act, tau_q, v_c = random_plant_inputs(params, rng)
+        eta[4] *= 0.3  # (away from the pitch singularity over a long step)
+        dt = 0.2 if k % 4 == 3 else 0.01
+        c_cmd = rng.uniform(-1.2, 1.2, nt)
+        x1, x2 = plant_state_c(eta, q, nu, qd, c_act), plant_state_c(eta, q, nu, qd, c_act)
+        p = np.full(3, np.nan)
+        msg = msgbuf()
+        args = (dt, cp.dptr(arr(c_cmd)), cp.dptr(arr(tau_q)), cp.dptr(arr(v_c)))
+        assert lib.uvms_plant_step(C.byref(pm), C.byref(x1), *args, msg, len(msg)) == cp.OK, msg.value
+        assert fn(C.byref(pm), C.byref(x2), *args, cp.dptr(p), msg, len(msg)) == cp.OK, msg.value
+        assert bytes(x1) == bytes(x2)
+        xi = np.concatenate((cp.view(x2.eta), cp.view(x2.q)[:m]))
+        assert np.max(np.abs(xi[3:] - np.concatenate((eta, q))[3:])) > (0.02 if dt > 0.1 else 0.0)
+        assert_abs("plant step EE position NED", p, ee_position_ned(ref, xi))
 
 
 # --------------------------------------------------------------------------- nominal

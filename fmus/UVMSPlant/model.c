@@ -150,7 +150,10 @@ FmuStatus model_refresh(ModelData *d, ModelCore *c, unsigned vr, char *msg, size
         double xi[UVMS_MAX_N];
         for (int k = 0; k < 6; k++) xi[k] = c->x.eta[k];
         for (int j = 0; j < m; j++) xi[6 + j] = c->x.q[j];
-        uvms_ee_position_ned(&c->pm.chain, xi, y->ee);
+        if (uvms_plant_ee_position_ned(&c->pm, xi, y->ee)) {
+            snprintf(msg, msg_len, "end-effector position at t = %.17g: not finite", d->time);
+            return FMU_ERROR;
+        }
     }
     c->stale &= ~g;
     return FMU_OK;

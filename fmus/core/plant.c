@@ -5,11 +5,14 @@
  *
  * For speed (the plant's RK4 step is the costliest call of a closed-loop co-simulation) one
  * evaluation of the dynamics is a single pass in the vehicle frame (uvms_body_terms, described at
- * "one evaluation" below) over constants prepared at init (uvms_plant_consts), M(q) is solved by a
- * blocked Cholesky (linalg.c uvms_chol_solve_lower), the thrust curve is looked up from the
- * previous RK4 stage's segment, and the RK4 stages' sines and cosines come from the first stage's
- * by the angle sum (angles_near). All equal to plant.py up to rounding (tests/test_core_c.py). The
- * nominal model (nominal.c) uses the same uvms_body_terms.
+ * "one evaluation" below) over constants prepared at init (uvms_plant_consts) that gives the bias h;
+ * M(q) zetadot = tau - h is solved by the articulated-body recursion in the same frame, without
+ * forming M (aba_solve, at "the plant's solve"; M and its Cholesky factor only as the fallback), the
+ * thrust curve is looked up from the previous RK4 stage's segment, and the RK4 stages' sines and
+ * cosines come from the first stage's by the angle sum (angles_near). The end-effector position
+ * (uvms_plant_ee_position_ned, uvms_plant_step_ee) goes through the same joint frames. All equal to
+ * plant.py up to rounding (tests/test_core_c.py). The nominal model (nominal.c) uses the same
+ * uvms_body_terms, with M.
  */
 #include <math.h>
 #include <string.h>
@@ -223,15 +226,16 @@ static inline void turn_z(const double (*G)[3], double c, double s, double (*R)[
     R[2][0] = r20; R[2][1] = r21;
 }
 
-void uvms_body_terms(const uvms_params *p, const uvms_chain *ch, const uvms_plant_consts *k, int terms,
-                     const double (*R_nb)[3], const double *cq, const double *sq, const double *nu, const double *qd,
-                     const double v_c[3], double (*M)[UVMS_MAX_N], double *h)
+/* uvms_body_terms, also handing out the joints' motion axes S[i] = S_(i+1) and the links' inertias
+ * I[b] (b >= 1) in the vehicle frame (the plant's articulated-body solve, below, needs them) */
+static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_plant_consts *k, int terms,
+                      const double (*R_nb)[3], const double *cq, const double *sq, const double *nu,
+                      const double *qd, const double v_c[3], double (*M)[UVMS_MAX_N], double *h,
+                      double (*S)[6], vrbi *I)
 {
     const int m = ch->m, hydro = (terms & UVMS_TERM_HYDROSTATICS) != 0, damp = (terms & UVMS_TERM_DRAG) != 0;
     const int added = (terms & UVMS_TERM_ADDED_MASS) != 0, vdamp = (terms & UVMS_TERM_DAMPING) != 0;
-    double S[UVMS_MAX_JOINTS][6];     /* joint i's motion axis S_(i+1) */
     double f[UVMS_MAX_JOINTS + 1][6]; /* body wrenches f_b */
-    vrbi I[UVMS_MAX_JOINTS + 1];      /* link inertias I_b (b >= 1) */
     /* nu_c = R_nb^T v_c (the current in the vehicle frame); down = R_nb^T e_z, the last row of R_nb */
     double nu_c[3], down[3] = {R_nb[2][0], R_nb[2][1], R_nb[2][2]};
     uvms_mat3_tvec(R_nb, v_c, nu_c);
@@ -371,6 +375,15 @@ void uvms_body_terms(const uvms_params *p, const uvms_chain *ch, const uvms_plan
     }
 }
 
+void uvms_body_terms(const uvms_params *p, const uvms_chain *ch, const uvms_plant_consts *k, int terms,
+                     const double (*R_nb)[3], const double *cq, const double *sq, const double *nu, const double *qd,
+                     const double v_c[3], double (*M)[UVMS_MAX_N], double *h)
+{
+    double S[UVMS_MAX_JOINTS][6]; /* joint i's motion axis S_(i+1) */
+    vrbi I[UVMS_MAX_JOINTS + 1];  /* link inertias I_b (b >= 1) */
+    body_pass(p, ch, k, terms, R_nb, cq, sq, nu, qd, v_c, M, h, S, I);
+}
+
 /* PlantModel.bias (nudot_c = None: the current constant in NED) into h (6 + m) at the joint
  * angles whose cosines and sines are cq, sq; with M not NULL also PlantModel.mass_matrix, its lower
  * triangle (row stride UVMS_MAX_N; the upper is not set) */
@@ -383,6 +396,154 @@ static void plant_terms(const uvms_plant_model *pm, const double (*R_nb)[3], con
                 (sw->damping ? UVMS_TERM_DAMPING | UVMS_TERM_DRAG : 0) | (sw->added_mass ? UVMS_TERM_ADDED_MASS : 0);
     uvms_body_terms(&pm->p, &pm->chain, &pm->k, terms, R_nb, cq, sq, nu, qd, v_c, M, h);
 }
+
+/* ------------------------------------------------------------------ the plant's solve
+ * The RK4 stages need only zetadot = M^-1 (tau - h), not M. Featherstone's articulated-body
+ * algorithm (RBDA ch. 7, floating base) solves M zdd = x in O(n) without forming M; with every
+ * quantity in the vehicle frame (as uvms_body_terms has them) its transforms between the links drop
+ * out, as they do from the CRBA and the RNEA there. Its inputs are the joint axes S_i, the link
+ * inertias I_b (b = i + 1) and the base's I_0 (+ M_A), the same as the CRBA's, with the bias h
+ * already in x (so every velocity and external term is uvms_body_terms', and the algorithm's
+ * velocity products are zero):
+ *   backward, i = m-1 .. 0: IA = I_b + P_(b+1) (P_(m+1) = 0), U_i = IA S_i,
+ *     D_i = S_i . U_i + armature_i, u_i = x_(6+i) - S_i . pa_(b+1),
+ *     P_b = IA - U_i U_i^T / D_i, pa_b = pa_(b+1) + U_i u_i / D_i  (pa_(m+1) = 0);
+ *   base: (I_0 + M_A + P_1) a_0 = x[0:6] - pa_1  (6 x 6 Cholesky, uvms_chol6_factor);
+ *   forward, i = 0 .. m-1: zdd_(6+i) = (u_i - U_i . a_(b-1)) / D_i, a_b = a_(b-1) + S_i zdd_(6+i).
+ * (Joint i's row of M zdd = x reads S_i . (IA a_b + pa_(b+1)) + armature_i zdd_(6+i) = x_(6+i):
+ * IA a_b + pa_(b+1) is the force across joint i, that of the subtree from body b on, which moves
+ * with a_b = a_(b-1) + S_i zdd_(6+i); this gives zdd_(6+i), and the force becomes P_b a_(b-1) + pa_b,
+ * the subtree's load on its parent: the recursion. I_0 + M_A + P_1 is the Schur complement of M's
+ * joint block, M[0:6, 0:6] - M[0:6, 6:] M[6:, 6:]^-1 M[6:, 0:6].) Mathematically M^-1 x, a block
+ * LDL^T of M from the tip: equal to the Cholesky solve up to rounding. IA and P are symmetric
+ * 6 x 6, stored packed by rows of the lower triangle. */
+#define SYM(r, c) ((r) * ((r) + 1) / 2 + (c)) /* r >= c */
+
+/* A = I + P for a link inertia I = [[m 1, S(h)^T], [S(h), Ib]] (the zeros of I: P's entries) */
+static inline void sym6_add_vrbi(const vrbi *I, const double *P, double *A)
+{
+    const double m = I->m, *h = I->h, *J = I->I;
+    A[0] = P[0] + m;
+    A[1] = P[1];
+    A[2] = P[2] + m;
+    A[3] = P[3];
+    A[4] = P[4];
+    A[5] = P[5] + m;
+    A[6] = P[6];
+    A[7] = P[7] - h[2];
+    A[8] = P[8] + h[1];
+    A[9] = P[9] + J[0];
+    A[10] = P[10] + h[2];
+    A[11] = P[11];
+    A[12] = P[12] - h[0];
+    A[13] = P[13] + J[1];
+    A[14] = P[14] + J[3];
+    A[15] = P[15] - h[1];
+    A[16] = P[16] + h[0];
+    A[17] = P[17];
+    A[18] = P[18] + J[2];
+    A[19] = P[19] + J[4];
+    A[20] = P[20] + J[5];
+}
+
+/* A = I (packed) */
+static inline void sym6_of_vrbi(const vrbi *I, double *A)
+{
+    const double m = I->m, *h = I->h, *J = I->I;
+    A[0] = m; A[1] = 0.0; A[2] = m; A[3] = 0.0; A[4] = 0.0; A[5] = m;
+    A[6] = 0.0; A[7] = -h[2]; A[8] = h[1]; A[9] = J[0];
+    A[10] = h[2]; A[11] = 0.0; A[12] = -h[0]; A[13] = J[1]; A[14] = J[3];
+    A[15] = -h[1]; A[16] = h[0]; A[17] = 0.0; A[18] = J[2]; A[19] = J[4]; A[20] = J[5];
+}
+
+/* y = A x for a packed symmetric 6 x 6 A */
+static inline void sym6_vec(const double *A, const double x[6], double y[6])
+{
+    double y0 = A[0] * x[0] + A[1] * x[1] + A[3] * x[2] + A[6] * x[3] + A[10] * x[4] + A[15] * x[5];
+    double y1 = A[1] * x[0] + A[2] * x[1] + A[4] * x[2] + A[7] * x[3] + A[11] * x[4] + A[16] * x[5];
+    double y2 = A[3] * x[0] + A[4] * x[1] + A[5] * x[2] + A[8] * x[3] + A[12] * x[4] + A[17] * x[5];
+    double y3 = A[6] * x[0] + A[7] * x[1] + A[8] * x[2] + A[9] * x[3] + A[13] * x[4] + A[18] * x[5];
+    double y4 = A[10] * x[0] + A[11] * x[1] + A[12] * x[2] + A[13] * x[3] + A[14] * x[4] + A[19] * x[5];
+    double y5 = A[15] * x[0] + A[16] * x[1] + A[17] * x[2] + A[18] * x[3] + A[19] * x[4] + A[20] * x[5];
+    y[0] = y0; y[1] = y1; y[2] = y2; y[3] = y3; y[4] = y4; y[5] = y5;
+}
+
+/* P = A - W U^T (packed; W U^T is symmetric here: W = U / D) */
+static inline void sym6_downdate(const double *A, const double W[6], const double U[6], double *P)
+{
+#define DD(r, c) P[SYM(r, c)] = A[SYM(r, c)] - W[r] * U[c]
+    DD(0, 0);
+    DD(1, 0); DD(1, 1);
+    DD(2, 0); DD(2, 1); DD(2, 2);
+    DD(3, 0); DD(3, 1); DD(3, 2); DD(3, 3);
+    DD(4, 0); DD(4, 1); DD(4, 2); DD(4, 3); DD(4, 4);
+    DD(5, 0); DD(5, 1); DD(5, 2); DD(5, 3); DD(5, 4); DD(5, 5);
+#undef DD
+}
+
+/* zdd = M^-1 x by the articulated-body recursion above; M is the one uvms_body_terms builds from
+ * S, I (links), the vehicle's constants and, with added, diag(M_A). UVMS_E_SINGULAR if a D_i or a
+ * pivot of the base's system is not > 0 (the caller then takes the M path). */
+static int aba_solve(const uvms_plant_model *pm, int added, const double (*S)[6], const vrbi *I, const double *x,
+                     double *zdd)
+{
+    const int m = pm->chain.m;
+    double P[21] = {0.0}, pa[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, A[21]; /* P_(m+1) = 0, pa_(m+1) = 0 */
+    double W[UVMS_MAX_JOINTS][6], s[UVMS_MAX_JOINTS]; /* W_i = U_i / D_i, s_i = u_i / D_i */
+    for (int i = m - 1; i >= 0; i--) {
+        const double *Si = S[i];
+        double U[6], *Wi = W[i];
+        if (i == m - 1) { /* the tip: IA = I_m */
+            sym6_of_vrbi(&I[i + 1], A);
+            vrbi_vec(&I[i + 1], Si, U);
+        } else {
+            sym6_add_vrbi(&I[i + 1], P, A);
+            sym6_vec(A, Si, U);
+        }
+        double D = dot6(Si, U) + pm->chain.armature[i];
+        if (!(D > 0.0)) return UVMS_E_SINGULAR;
+        double iD = 1.0 / D, si = (x[6 + i] - dot6(Si, pa)) * iD;
+        Wi[0] = U[0] * iD; Wi[1] = U[1] * iD; Wi[2] = U[2] * iD;
+        Wi[3] = U[3] * iD; Wi[4] = U[4] * iD; Wi[5] = U[5] * iD;
+        s[i] = si;
+        sym6_downdate(A, Wi, U, P);
+        pa[0] = pa[0] + U[0] * si; pa[1] = pa[1] + U[1] * si; pa[2] = pa[2] + U[2] * si;
+        pa[3] = pa[3] + U[3] * si; pa[4] = pa[4] + U[4] * si; pa[5] = pa[5] + U[5] * si;
+    }
+    /* the base: I_0 (+ M_A) + P_1, into a 6 x 6's lower triangle */
+    const uvms_plant_consts *k = &pm->k;
+    const double (*J0)[3] = UVMS_C3(k->lI[0]);
+    const vrbi I0 = {k->lm[0], {k->lh[0][0], k->lh[0][1], k->lh[0][2]},
+                     {J0[0][0], J0[0][1], J0[0][2], J0[1][1], J0[1][2], J0[2][2]}};
+    double A6[6][6];
+    uvms_chol6 c;
+    sym6_add_vrbi(&I0, P, A);
+    if (added) {
+        const double *MA = pm->p.added_mass;
+        A[0] = A[0] + MA[0]; A[2] = A[2] + MA[1]; A[5] = A[5] + MA[2];
+        A[9] = A[9] + MA[3]; A[14] = A[14] + MA[4]; A[20] = A[20] + MA[5];
+    }
+    A6[0][0] = A[0];
+    A6[1][0] = A[1]; A6[1][1] = A[2];
+    A6[2][0] = A[3]; A6[2][1] = A[4]; A6[2][2] = A[5];
+    A6[3][0] = A[6]; A6[3][1] = A[7]; A6[3][2] = A[8]; A6[3][3] = A[9];
+    A6[4][0] = A[10]; A6[4][1] = A[11]; A6[4][2] = A[12]; A6[4][3] = A[13]; A6[4][4] = A[14];
+    A6[5][0] = A[15]; A6[5][1] = A[16]; A6[5][2] = A[17]; A6[5][3] = A[18]; A6[5][4] = A[19]; A6[5][5] = A[20];
+    if (uvms_chol6_factor(&A6[0][0], 6, &c)) return UVMS_E_SINGULAR;
+    double a[6] = {x[0] - pa[0], x[1] - pa[1], x[2] - pa[2], x[3] - pa[3], x[4] - pa[4], x[5] - pa[5]};
+    uvms_chol6_fwd(&c, a);
+    uvms_chol6_bwd(&c, a);
+    memcpy(zdd, a, sizeof a);
+    for (int i = 0; i < m; i++) {
+        const double *Si = S[i];
+        double q = s[i] - dot6(W[i], a);
+        zdd[6 + i] = q;
+        a[0] = a[0] + Si[0] * q; a[1] = a[1] + Si[1] * q; a[2] = a[2] + Si[2] * q;
+        a[3] = a[3] + Si[3] * q; a[4] = a[4] + Si[4] * q; a[5] = a[5] + Si[5] * q;
+    }
+    return UVMS_OK;
+}
+#undef SYM
 
 /* uvms_force_from_command starting from the thruster's curve segment of the previous stage (*seg,
  * updated): a PWM strictly inside a segment [pwm[j], pwm[j + 1]] is uvms_interp's slope branch,
@@ -402,16 +563,31 @@ static inline double thrust_of(const uvms_plant_model *pm, double c, int *seg)
     return pm->k.slope[j] * (x - xp[j]) + pm->p.curve_force[j];
 }
 
-/* PlantModel.dynamics without input checks; seg: each thruster's curve segment (updated) */
+/* tau_c = clip(tau_q, -effort, effort), the joint torques the plant applies */
+static void clip_tau(const uvms_plant_model *pm, const double *tau_q, double *tau_c)
+{
+    for (int j = 0; j < pm->chain.m; j++) {
+        double e = pm->p.joint[j].effort;
+        tau_c[j] = uvms_clip(tau_q[j], -e, e);
+    }
+}
+
+/* PlantModel.dynamics without input checks, with the joint torques clipped to their efforts
+ * (tau_c = clip_tau(tau_q)); seg: each thruster's curve segment (updated) */
 static int dynamics(const uvms_plant_model *pm, const double (*R_nb)[3], const double *cq, const double *sq,
-                    const double *nu, const double *qd, const double *c_act, const double *tau_q,
+                    const double *nu, const double *qd, const double *c_act, const double *tau_c,
                     const double v_c[3], int *seg, double *zetadot, double *thrust)
 {
     int m = pm->chain.m, n = 6 + m, nt = pm->p.n_thr;
-    double rhs[UVMS_MAX_N], hb[UVMS_MAX_N], M[UVMS_MAX_N][UVMS_MAX_N];
+    const uvms_plant_switches *sw = &pm->sw;
+    const int terms = (sw->hydrostatics ? UVMS_TERM_HYDROSTATICS : 0) |
+                      (sw->damping ? UVMS_TERM_DAMPING | UVMS_TERM_DRAG : 0) |
+                      (sw->added_mass ? UVMS_TERM_ADDED_MASS : 0);
+    double rhs[UVMS_MAX_N], hb[UVMS_MAX_N], S[UVMS_MAX_JOINTS][6];
+    vrbi I[UVMS_MAX_JOINTS + 1];
     double t0 = 0.0, t1 = 0.0, t2 = 0.0, t3 = 0.0, t4 = 0.0, t5 = 0.0;
     const double (*B)[UVMS_MAX_THRUSTERS] = UVMS_CT(pm->B);
-    plant_terms(pm, R_nb, cq, sq, nu, qd, v_c, M, hb);
+    body_pass(&pm->p, &pm->chain, &pm->k, terms, R_nb, cq, sq, nu, qd, v_c, NULL, hb, S, I); /* h only */
     for (int i = 0; i < nt; i++) { /* tau_v = B f, summed over the thrusters in order */
         double fi = thrust_of(pm, c_act[i], &seg[i]);
         if (thrust) thrust[i] = fi;
@@ -428,12 +604,13 @@ static int dynamics(const uvms_plant_model *pm, const double (*R_nb)[3], const d
     rhs[3] = t3 - hb[3];
     rhs[4] = t4 - hb[4];
     rhs[5] = t5 - hb[5];
-    for (int j = 0; j < m; j++) {
-        double e = pm->p.joint[j].effort;
-        rhs[6 + j] = uvms_clip(tau_q[j], -e, e) - hb[6 + j];
-    }
-    /* zetadot = M^-1 rhs (np.linalg.solve): M is symmetric positive definite, so by its Cholesky
-     * factor; by LU (as LAPACK's dgesv) should it not factor numerically */
+    for (int j = 0; j < m; j++) rhs[6 + j] = tau_c[j] - hb[6 + j];
+    /* zetadot = M^-1 rhs (np.linalg.solve): by the articulated-body recursion (aba_solve); should
+     * that meet a pivot that is not > 0, with M itself: M is symmetric positive definite, so by its
+     * Cholesky factor, and by LU (as LAPACK's dgesv) should it not factor numerically either */
+    if (aba_solve(pm, (terms & UVMS_TERM_ADDED_MASS) != 0, UVMS_C6(S), I, rhs, zetadot) == UVMS_OK) return UVMS_OK;
+    double M[UVMS_MAX_N][UVMS_MAX_N];
+    plant_terms(pm, R_nb, cq, sq, nu, qd, v_c, M, hb);
     if (uvms_chol_solve_lower(n, UVMS_CN(M), rhs, zetadot) != UVMS_OK) {
         int piv[UVMS_MAX_N];
         for (int i = 0; i < n; i++)
@@ -464,16 +641,62 @@ typedef struct {
     double c[UVMS_N_ANGLES], s[UVMS_N_ANGLES];
 } angles_sc;
 
+/* sin(k / 8) and cos(k / 8), k = 0..51, correctly rounded (the values glibc's sin and cos give) */
+static const double sin_k8[52] = {
+    0.0, 0.12467473338522769, 0.24740395925452294, 0.36627252908604757, 0.479425538604203, 0.5850972729404622,
+    0.6816387600233341, 0.7675435022360271, 0.8414709848078965, 0.9022675940990952, 0.9489846193555862,
+    0.9808930570231557, 0.9974949866040544, 0.9985313405398316, 0.9839859468739369, 0.9540857816096938,
+    0.9092974268256817, 0.850319789818452, 0.7780731968879212, 0.6936850319532718, 0.5984721441039565,
+    0.4939202986100892, 0.38166099205233167, 0.26344599336342084, 0.1411200080598672, 0.016591892229347906,
+    -0.10819513453010837, -0.23129381240202182, -0.35078322768961984, -0.46479878803160896,
+    -0.5715613187423437, -0.669404826237736, -0.7568024953079282, -0.8323905145579873, -0.8949893582285835,
+    -0.9436221923009624, -0.977530117665097, -0.9961840124864793, -0.999292788975378, -0.9868079357144411,
+    -0.9589242746631385, -0.9160769210262436, -0.858934493426592, -0.7883886803350965, -0.7055403255703919,
+    -0.6116822499992318, -0.5082790774992584, -0.39694437999324705, -0.27941549819892586, -0.157526431008143,
+    -0.03317921654755682, 0.09168574849017776};
+static const double cos_k8[52] = {
+    1.0, 0.992197667229329, 0.9689124217106447, 0.9305076219123143, 0.8775825618903728, 0.8109631195052179,
+    0.7316888688738209, 0.6409968581633251, 0.5403023058681398, 0.4311765167986662, 0.3153223623952687,
+    0.19454770798898718, 0.0707372016677029, -0.05417713502693632, -0.17824605564949209, -0.29953350618957414,
+    -0.4161468365471424, -0.5262663347043051, -0.6281736227227391, -0.7202784714566918, -0.8011436155469337,
+    -0.8695071814659844, -0.9243023786324636, -0.9646741463213163, -0.9899924966004454, -0.9998623450816866,
+    -0.9941296760805463, -0.9728839459794464, -0.9364566872907963, -0.8854163352030204, -0.8205593573395608,
+    -0.7428978251479987, -0.6536436208636119, -0.5541895264924167, -0.4460874899137928, -0.3310244072528874,
+    -0.2107957994307797, -0.08727779366103493, 0.03760215288797655, 0.16189533041753676, 0.28366218546322625,
+    0.40100258697803604, 0.5120854772418407, 0.6151774449047079, 0.70866977429126, 0.7911035488707386,
+    0.8611924171615208, 0.9178426658157577, 0.960170286650366, 0.987514771299061, 0.9994494182244994,
+    0.9957879912530557};
+
+/* *c = cos a, *s = sin a up to rounding (within 2 ulp of glibc's cos and sin, 1.2e-16 absolute, on a
+ * dense grid of [-6.5, 6.5]), for a fraction of libm's cost: for |a| <= 51/8 (the joints' range)
+ * by the angle sum from the nearest x0 = k / 8 (k = round(8 |a|)): d = |a| - x0 is exact (Sterbenz:
+ * |a| / x0 is within [1/2, 2] for k >= 1; d = |a| for k = 0) and |d| <= 1/16, where cos d - 1 and
+ * sin d by their Taylor series to d^8 and d^9 are exact to below 2^-61 (the first omitted terms,
+ * d^10/10! < 2^-61 and d^11/11! < 2^-69); then cos |a| = c0 + (c0 (cos d - 1) - s0 sin d) and
+ * sin |a| = s0 + (s0 (cos d - 1) + c0 sin d) with c0, s0 from the tables (the small corrections
+ * added last), and sin a takes the sign of a. Larger |a| (and NaN) by cos and sin. */
+static inline void sin_cos(double a, double *c, double *s)
+{
+    double x = fabs(a);
+    if (!(x <= 6.375)) {
+        *c = cos(a);
+        *s = sin(a);
+        return;
+    }
+    int k = (int)(x * 8.0 + 0.5);
+    double d = x - 0.125 * (double)k, d2 = d * d;
+    double sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362880.0))));
+    double cm = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))));
+    double c0 = cos_k8[k], s0 = sin_k8[k];
+    double sx = s0 + (s0 * cm + c0 * sd);
+    *c = c0 + (c0 * cm - s0 * sd);
+    *s = (a < 0.0) ? -sx : sx;
+}
+
 static void angles_of(const double *rpy, const double *q, int m, angles_sc *t)
 {
-    for (int k = 0; k < 3; k++) {
-        t->c[k] = cos(rpy[k]);
-        t->s[k] = sin(rpy[k]);
-    }
-    for (int j = 0; j < m; j++) {
-        t->c[3 + j] = cos(q[j]);
-        t->s[3 + j] = sin(q[j]);
-    }
+    for (int k = 0; k < 3; k++) sin_cos(rpy[k], &t->c[k], &t->s[k]);
+    for (int j = 0; j < m; j++) sin_cos(q[j], &t->c[3 + j], &t->s[3 + j]);
 }
 
 /* The RK4 stages' angles a + d from the first stage's a (cosines and sines in t0): for |d| <= 1/64
@@ -481,7 +704,7 @@ static void angles_of(const double *rpy, const double *q, int m, angles_sc *t)
  * with cos d and sin d from their Taylor series to d^8 and d^7 (the first omitted terms, d^10/10!
  * and d^9/9!, are below 2^-82 and 2^-66 |d|): equal to cos and sin of the stage's angle up to
  * rounding (a few units in the last place of the sums' terms; d = a_stage - a is the fp
- * difference, within half an ulp of the step the stage took). One call of sincos for each angle
+ * difference, within half an ulp of the step the stage took). One sin_cos for each angle
  * per RK4 step instead of four; larger steps of an angle call cos and sin themselves. */
 #define UVMS_SMALL_ANGLE 0.015625
 static inline void angle_near(double c0, double s0, double a0, double a, double *c, double *s)
@@ -522,7 +745,9 @@ int uvms_plant_dynamics(const uvms_plant_model *pm, const uvms_plant_state *x, c
     int seg[UVMS_MAX_THRUSTERS] = {0};
     uvms_rot_rpy(x->eta + 3, R_nb);
     angles_of(x->eta + 3, x->q, m, &t);
-    if (dynamics(pm, UVMS_C3(R_nb), t.c + 3, t.s + 3, x->nu, x->qd, x->c_act, tau_q, vc, seg, zetadot, thrust))
+    double tau_c[UVMS_MAX_JOINTS];
+    clip_tau(pm, tau_q, tau_c);
+    if (dynamics(pm, UVMS_C3(R_nb), t.c + 3, t.s + 3, x->nu, x->qd, x->c_act, tau_c, vc, seg, zetadot, thrust))
         return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "plant mass matrix M(q): singular");
     return uvms_check_finite("zetadot", zetadot, n, msg, msg_len);
 }
@@ -530,9 +755,11 @@ int uvms_plant_dynamics(const uvms_plant_model *pm, const uvms_plant_state *x, c
 #define UVMS_PLANT_NX (12 + 2 * UVMS_MAX_JOINTS + UVMS_MAX_THRUSTERS)
 
 /* Plant.derivative on the packed state X = [eta, q, nu, qd, c_act] with the cosines and sines of
- * its angles in t; seg: the thrusters' curve segments (carried over the RK4 stages) */
-static int derivative(const uvms_plant_model *pm, const double *X, const angles_sc *t, const double *c_cmd,
-                      const double *tau_q, const double v_c[3], int *seg, double *Xd, char *msg, size_t msg_len)
+ * its angles in t, the inputs clipped (c_c = clip(c_cmd, -1, 1), tau_c = clip_tau(tau_q): the same
+ * at every RK4 stage, so clipped once per step); seg: the thrusters' curve segments (carried over
+ * the RK4 stages) */
+static int derivative(const uvms_plant_model *pm, const double *X, const angles_sc *t, const double *c_c,
+                      const double *tau_c, const double v_c[3], int *seg, double *Xd, char *msg, size_t msg_len)
 {
     int m = pm->chain.m, nt = pm->p.n_thr;
     const double *eta = X, *nu = X + 6 + m, *qd = X + 12 + m, *c_act = X + 12 + 2 * m;
@@ -540,24 +767,30 @@ static int derivative(const uvms_plant_model *pm, const double *X, const angles_
     int rc = uvms_check_pitch(eta[4], msg, msg_len);
     if (rc) return rc;
     uvms_rot_rpy_T_sc(t->c, t->s, R, T);
-    if (dynamics(pm, UVMS_C3(R), t->c + 3, t->s + 3, nu, qd, c_act, tau_q, v_c, seg, Xd + 6 + m, NULL))
+    if (dynamics(pm, UVMS_C3(R), t->c + 3, t->s + 3, nu, qd, c_act, tau_c, v_c, seg, Xd + 6 + m, NULL))
         return uvms_fail(UVMS_E_SINGULAR, msg, msg_len, "plant mass matrix M(q): singular");
     uvms_mat3_vec(R, nu, Xd);
     uvms_mat3_vec(T, nu + 3, Xd + 3);
     for (int j = 0; j < m; j++) Xd[6 + j] = qd[j];
     double lag = pm->p.thruster_lag;
-    for (int i = 0; i < nt; i++) Xd[12 + 2 * m + i] = (uvms_clip(c_cmd[i], -1.0, 1.0) - c_act[i]) / lag;
+    for (int i = 0; i < nt; i++) Xd[12 + 2 * m + i] = (c_c[i] - c_act[i]) / lag;
     return UVMS_OK;
 }
 
-int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
-                    const double *tau_q, const double v_c_ned[3], char *msg, size_t msg_len)
+static void ee_position(const uvms_plant_model *pm, const double *xi, const double (*R_nb)[3], const double *cq,
+                        const double *sq, double p[3]);
+
+/* uvms_plant_step; with p_ee not NULL also the end-effector position of the new state (NED), from the
+ * new angles' cosines and sines by the angle sum from the step's first (angles_near) */
+static int plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
+                      const double *tau_q, const double v_c_ned[3], double *p_ee, char *msg, size_t msg_len)
 {
     int rc, m = pm->chain.m, nt = pm->p.n_thr, nx = 12 + 2 * m + nt;
     const double *vc = v_c_ned ? v_c_ned : zero3;
     double X[UVMS_PLANT_NX], Xs[UVMS_PLANT_NX], k1[UVMS_PLANT_NX], k2[UVMS_PLANT_NX],
         k3[UVMS_PLANT_NX], k4[UVMS_PLANT_NX];
-    int seg[UVMS_MAX_THRUSTERS] = {0};
+    int seg[UVMS_MAX_THRUSTERS]; /* the first stage's search starts from the curve's middle segment */
+    for (int i = 0; i < nt; i++) seg[i] = (pm->p.n_curve - 1) / 2;
     angles_sc t0, t;
     uvms_msg_ok(msg, msg_len);
     /* one pass over all inputs; the checks that name the variable run only if something is not
@@ -578,18 +811,20 @@ int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, 
     memcpy(X + 6 + m, x->nu, 6 * sizeof(double));
     memcpy(X + 12 + m, x->qd, (size_t)m * sizeof(double));
     memcpy(X + 12 + 2 * m, x->c_act, (size_t)nt * sizeof(double));
-    double h2 = 0.5 * dt, h6 = dt / 6.0;
+    double h2 = 0.5 * dt, h6 = dt / 6.0, c_c[UVMS_MAX_THRUSTERS], tau_c[UVMS_MAX_JOINTS];
+    for (int i = 0; i < nt; i++) c_c[i] = uvms_clip(c_cmd[i], -1.0, 1.0);
+    clip_tau(pm, tau_q, tau_c);
     angles_of(X + 3, X + 6, m, &t0);
-    if ((rc = derivative(pm, X, &t0, c_cmd, tau_q, vc, seg, k1, msg, msg_len))) return rc;
+    if ((rc = derivative(pm, X, &t0, c_c, tau_c, vc, seg, k1, msg, msg_len))) return rc;
     for (int i = 0; i < nx; i++) Xs[i] = X[i] + h2 * k1[i];
     angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
-    if ((rc = derivative(pm, Xs, &t, c_cmd, tau_q, vc, seg, k2, msg, msg_len))) return rc;
+    if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k2, msg, msg_len))) return rc;
     for (int i = 0; i < nx; i++) Xs[i] = X[i] + h2 * k2[i];
     angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
-    if ((rc = derivative(pm, Xs, &t, c_cmd, tau_q, vc, seg, k3, msg, msg_len))) return rc;
+    if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k3, msg, msg_len))) return rc;
     for (int i = 0; i < nx; i++) Xs[i] = X[i] + dt * k3[i];
     angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
-    if ((rc = derivative(pm, Xs, &t, c_cmd, tau_q, vc, seg, k4, msg, msg_len))) return rc;
+    if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k4, msg, msg_len))) return rc;
     for (int i = 0; i < nx; i++) Xs[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     if (uvms_finite_probe(Xs, nx) != 0.0 &&
         (rc = uvms_check_finite("plant state after the step", Xs, nx, msg, msg_len)))
@@ -599,7 +834,69 @@ int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, 
     memcpy(x->nu, Xs + 6 + m, 6 * sizeof(double));
     memcpy(x->qd, Xs + 12 + m, (size_t)m * sizeof(double));
     memcpy(x->c_act, Xs + 12 + 2 * m, (size_t)nt * sizeof(double));
+    if (p_ee) {
+        uvms_mat3 R, T;
+        angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
+        uvms_rot_rpy_T_sc(t.c, t.s, R, T);
+        ee_position(pm, Xs, UVMS_C3(R), t.c + 3, t.s + 3, p_ee);
+    }
     return UVMS_OK;
+}
+
+int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
+                    const double *tau_q, const double v_c_ned[3], char *msg, size_t msg_len)
+{
+    return plant_step(pm, x, dt, c_cmd, tau_q, v_c_ned, NULL, msg, msg_len);
+}
+
+int uvms_plant_step_ee(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
+                       const double *tau_q, const double v_c_ned[3], double p_ee[3], char *msg, size_t msg_len)
+{
+    return plant_step(pm, x, dt, c_cmd, tau_q, v_c_ned, p_ee, msg, msg_len);
+}
+
+/* planner.ee_position_ned, eta[0:3] + R_nb(Theta) p_ee(q), through the plant's joint frames. With
+ * the link poses of body_pass's forward pass (joint frame b at R_b = R_(b-1) Fd Rz(q), p_b = p_(b-1) +
+ * R_(b-1) pd; the link frame is R_b P_b^T) the tool point is p_ee = p_m + (R_m P_m^T) ee_p = p_m + R_m e,
+ * e = P_m^T ee_p: the reference's p_m + R_link ee_p (rigidbody.end_effector_pose; rot_axis(axis, q)
+ * = P Rz(q) P^T is what the joint frames take apart). Only the point is wanted, so it is nested from
+ * the tip, v = e, v = pd[i] + Fd[i] Rz(q_i) v for i = m-1 .. 0, p_ee = v (three products of a 3 x 3
+ * with a vector per joint instead of the forward pass's 3 x 3 products): equal up to rounding.
+ * R_nb, cq, sq: rot_rpy(xi[3:6]) and the joint angles' cosines and sines. */
+static void ee_position(const uvms_plant_model *pm, const double *xi, const double (*R_nb)[3], const double *cq,
+                        const double *sq, double p[3])
+{
+    const uvms_chain *ch = &pm->chain;
+    const uvms_plant_consts *k = &pm->k;
+    const int m = ch->m;
+    double v[3], w[3];
+    if (m == 0) {
+        memcpy(v, ch->ee_p, sizeof v);
+    } else {
+        uvms_mat3 P;
+        joint_frame(ch->axis[m - 1], P);
+        uvms_mat3_tvec(P, ch->ee_p, v);
+        for (int i = m - 1; i >= 0; i--) { /* v = pd + Fd (Rz(q) v) */
+            double c = cq[i], s = sq[i];
+            w[0] = c * v[0] - s * v[1];
+            w[1] = s * v[0] + c * v[1];
+            w[2] = v[2];
+            uvms_mat3_vec(k->Fd[i], w, v);
+            uvms_add3(k->pd[i], v, v);
+        }
+    }
+    uvms_mat3_vec(R_nb, v, w);
+    for (int c = 0; c < 3; c++) p[c] = xi[c] + w[c];
+}
+
+int uvms_plant_ee_position_ned(const uvms_plant_model *pm, const double *xi, double p[3])
+{
+    uvms_mat3 R_nb, T;
+    angles_sc t;
+    angles_of(xi + 3, xi + 6, pm->chain.m, &t);
+    uvms_rot_rpy_T_sc(t.c, t.s, R_nb, T); /* (R_nb: uvms_rot_rpy's up to the rounding of sin_cos) */
+    ee_position(pm, xi, UVMS_C3(R_nb), t.c + 3, t.s + 3, p);
+    return (uvms_finite_probe(p, 3) == 0.0) ? UVMS_OK : UVMS_E_NONFINITE;
 }
 
 int uvms_plant_trim(const uvms_plant_model *pm, const double eta[6], const double *q, const double v_c_ned[3],
