@@ -29,6 +29,7 @@ frames and messages are counted in ``stats`` and the last errors kept in ``error
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
@@ -246,6 +247,13 @@ class Gateway:
         period = self.config.rates.period
         max_catch_up = self.config.rates.max_catch_up
         spin = self.config.rates.wait == "spin"
+        # Everything allocated so far (modules, the FMU host, pymavlink's dialect, numpy, ...) lives
+        # as long as the process: frozen out of the cyclic garbage collector, so that its full
+        # collections (generation 2) scan only what the loop allocated since. Without this a full
+        # collection in the loop took 17-45 ms on the development machine (benchmarks/
+        # bench_gateway.py, 1 kHz with recording): a stall of that many cycles.
+        gc.collect()
+        gc.freeze()
         clock = time.monotonic
         yield_cpu = getattr(os, "sched_yield", lambda: None)
         self._stop = False

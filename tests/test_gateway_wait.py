@@ -108,3 +108,25 @@ def test_a_stall_longer_than_max_catch_up_drops_the_rest(tmp_path, fmu):
     assert starts[-1] - starts[0] >= (59 + stats["ticks_dropped"]) * period - period / 2
     burst = [b - a for a, b in zip(starts[10:12], starts[11:13])]
     assert max(burst) < period / 2, burst  # the caught-up ticks: back to back
+
+
+def test_run_freezes_what_exists_out_of_the_garbage_collector(tmp_path, fmu):
+    """run() moves every object alive before the loop to the collector's permanent generation, so a
+    full collection during the loop scans only what the loop allocated (not the modules, the FMU
+    host, pymavlink's dialect...): 17-45 ms stalls before (docs/gateway.md)."""
+    import gc
+
+    gc.unfreeze()
+    p = write_config(tmp_path, fmu, loop_hz=200)
+    bus = can.Bus(interface="virtual", channel=f"wait_{uuid.uuid4().hex}")
+    gw = Gateway(load_config(p), bus=bus)
+    gw.configure()
+    try:
+        probe = [gw]  # alive before the loop
+        assert gc.get_freeze_count() == 0 and any(o is probe for o in gc.get_objects())
+        gw.run(cycles=2)
+        assert gc.get_freeze_count() > 1000
+        assert not any(o is probe for o in gc.get_objects())  # frozen: no collection scans it
+    finally:
+        gw.shutdown()
+        bus.shutdown()
