@@ -21,7 +21,7 @@ Measured:
    setFloat64 + doStep + getFloat64) per step, the same through direct ctypes calls, against the
    numpy DOBController.step (the reference) at the same state; ratios.
 
-Run:  .venv/bin/python benchmarks/bench_cosim.py [--duration 60] [--repeat 2] [--quick]
+Run:  .venv/bin/python benchmarks/bench_cosim.py [--duration 60] [--repeat 5] [--quick]
 (FMUs: build/fmus, built if missing.) About 1-2 minutes on the development machine. Times
 depend on the load (printed in the header); each closed-loop figure is the best of --repeat runs.
 """
@@ -57,6 +57,17 @@ def scenario(duration: float):
     return replace(sc, dt=STEP, dt_plant=STEP, h=STEP, duration=duration)
 
 
+def cpu_steal():
+    """(steal, total) jiffies of all CPUs from /proc/stat (the time the hypervisor ran something
+    else on our virtual CPUs), or None off Linux."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (v[7] if len(v) > 7 else 0), sum(v[:8])
+
+
 def us(x: float) -> str:
     return f"{x * 1e6:9.2f}"
 
@@ -64,7 +75,7 @@ def us(x: float) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=60.0, help="simulated time (s), default 60")
-    ap.add_argument("--repeat", type=int, default=2, help="runs per closed-loop figure (best kept)")
+    ap.add_argument("--repeat", type=int, default=5, help="runs per closed-loop figure (best kept)")
     ap.add_argument("--fmus", type=Path, default=None, help="folder of `uvms build` (default build/fmus)")
     ap.add_argument("--quick", action="store_true", help="10 s simulated, 1 repeat, short micro-benchmarks")
     args = ap.parse_args(argv)
@@ -100,6 +111,8 @@ def main(argv=None) -> int:
     # ------------------------------------------------------------ 1. the masters of uvms cosim
     rows = []
     master = {}  # (master, v) -> best timing
+    native_runs = []  # every native-master loop time (s), both FMI versions
+    steal0 = cpu_steal()
     for kind, label in (("native", "native master (C loop, fmpy instances)"),
                         ("python", "Python master (fmpy, ctypes)")):
         for v in (2, 3):
@@ -110,12 +123,16 @@ def main(argv=None) -> int:
                 if not r.meta["master"].startswith(kind):
                     raise RuntimeError(f"asked for the {kind} master, ran: {r.meta['master']}")
                 tm = r.meta["timing"]
+                if kind == "native":
+                    native_runs.append(tm["loop_s"])
                 if best is None or tm["loop_s"] < best["loop_s"]:
                     best = tm
             master[(kind, v)] = best
             err = float(np.max(np.abs(r.e[-1, 3:6])))
             rows.append((f"{label}, FMI {v}", best["loop_s"], f"setup {best['setup_s']:.2f} s, "
                          f"final |angle error| {np.degrees(err):.2f} deg"))
+
+    steal1 = cpu_steal()
 
     # ------------------------------------------------------------ 2. container FMU
     container = {}
@@ -279,6 +296,11 @@ def main(argv=None) -> int:
         print(f"{verdict}  {what}: RTF {rtf:.1f} vs goal {GOAL_RTF:g} "
               f"({rtf / GOAL_RTF:.2f} of the goal; {GOAL_RTF / rtf:.1f}x too slow)" if rtf < GOAL_RTF else
               f"{verdict}  {what}: RTF {rtf:.1f} vs goal {GOAL_RTF:g}")
+    rtfs = sorted(sc.duration / t for t in native_runs)
+    print(f"      native master, all {len(rtfs)} runs (FMI 2 and 3): RTF min {rtfs[0]:.1f}, median "
+          f"{float(np.median(rtfs)):.1f}, max {rtfs[-1]:.1f}; {sum(r >= GOAL_RTF for r in rtfs)} of {len(rtfs)} "
+          f"at or above the goal; CPU steal during the masters' runs "
+          f"{'n/a' if steal0 is None or steal1 is None else f'{100 * (steal1[0] - steal0[0]) / max(1, steal1[1] - steal0[1]):.1f} %'}")
     from_py = min(sum(parts[(v, mm)] for mm in cosim.MODELS) for v in (2, 3))
     print(f"budget at the goal: {STEP / GOAL_RTF * 1e6:.1f} us per 1 ms step; the native master's whole step "
           f"(three doSteps, three gets, two sets, from C) takes {best_native / n_steps * 1e6:.1f} us; the three "
