@@ -216,6 +216,24 @@ def test_native_and_python_masters_give_identical_runs(fmu_dir, version):
     assert np.any(a.esc[:, ev.thruster] == 0.0) and a.meta["failed_thrusters"]
 
 
+@pytest.mark.parametrize("master", ("native", "python"))
+def test_unlogged_steps_read_less_and_change_nothing(fmu_dir, master):
+    """With log_every = 3 the masters read only what the next call needs on the steps they do not
+    log: the logged rows are those of a run that logs every step, bit for bit (d_true included: it
+    comes from the logged rows), through a thruster failure and its detection."""
+    sc0 = load_scenario("thruster_failure")
+    ev = replace(sc0.events[0], t=0.3, detect_delay=0.06)
+    sc = comparable("thruster_failure", events=(ev,), segments=tuple(replace(s, t0=0.1, T=0.4) for s in sc0.segments))
+    every = cosim.run(sc, "dob", duration=0.6, fmu_dir=fmu_dir, build_missing=False, master=master)
+    third = cosim.run(replace(sc, log_every=3), "dob", duration=0.6, fmu_dir=fmu_dir, build_missing=False,
+                      master=master)
+    assert third.meta["master"].startswith(master) and len(third.t) == (len(every.t) + 2) // 3
+    for f in FIELDS:
+        x, y = getattr(every, f)[::3], getattr(third, f)
+        assert np.array_equal(x, y, equal_nan=True), f
+    assert np.any(third.esc[:, ev.thruster] == 0.0)
+
+
 def test_first_step_at_is_the_python_loops_test():
     dt = 0.01
     for t_ev in (0.0, 0.01, 0.3, 0.305, 0.3 + 5e-13, 0.3 - 5e-13, 0.7, 1.23456):

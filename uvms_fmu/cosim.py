@@ -245,8 +245,8 @@ def _native_loop(loop, fmi, rp, rc, rq, p_get, q_get, c_set, c_get, q_set, buf, 
         return native.FmuCalls(raw.c, a["get"], a["set"], a["step"])
 
     def io(spec):
-        addr, n, offset_bytes = spec
-        return native.Io(addr, n, offset_bytes // 8)
+        addr, n, offset_bytes, *short = spec
+        return native.Io(addr, n, offset_bytes // 8, short[0] if short else n)
 
     fp, fc, fq = calls(rp), calls(rc), calls(rq)
     ios = [io(x) for x in (p_get, q_get, c_set, c_get, q_set)]
@@ -350,6 +350,11 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
         c_set, c_n = vrs(rc, ctrl, "xi_d", "xidot_d", "xiddot_d", "eta", "nu", "q", "qdot")
         c_get, c_gn = vrs(rc, ctrl, "esc", "tau_q", "thrust", "d_hat")
         q_set, q_sn = vrs(rq, plant, "esc", "tau_q")
+        # on a step that is not logged (log_every > 1) only what the next call needs is read: the
+        # plant's measured outputs (the first values of q_get), the controller's commands (the
+        # first of c_get: what q_set sets)
+        q_short = len(names(plant, "eta", "nu", "q", "qdot"))
+        c_short = q_sn
         o_p, o_q, o_ci, o_co = off[p_first][0] * 8, off["eta"][0] * 8, off["xi_d"][0] * 8, off["esc"][0] * 8
         events = sorted(sc.events, key=lambda e: e.t)
         failed = np.zeros(nt, dtype=bool)
@@ -389,27 +394,29 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
                 used = f"python (native unavailable: {exc})"
         t_loop = time.perf_counter()
         if loop is not None:
-            _native_loop(loop, fmi, rp, rc, rq, (p_get, p_n, o_p), (q_get, q_n, o_q), (c_set, c_n, o_ci),
-                         (c_get, c_gn, o_co), (q_set, q_sn, o_co), buf, le, n_log, n_steps, dt,
+            _native_loop(loop, fmi, rp, rc, rq, (p_get, p_n, o_p), (q_get, q_n, o_q, q_short), (c_set, c_n, o_ci),
+                         (c_get, c_gn, o_co, c_short), (q_set, q_sn, o_co), buf, le, n_log, n_steps, dt,
                          events, pending, apply_events)
         else:
             for k in range(n_steps + 1):
                 t = k * dt
                 if events or pending:
                     apply_events(t)
-                row = base + (k // le if k % le == 0 else n_log) * stride
+                logged = k % le == 0
+                row = base + (k // le if logged else n_log) * stride
+                nq, nc = (q_n, c_gn) if logged else (q_short, c_short)
                 if v2:
                     r1 = pg(pc, p_get, p_n, row + o_p)
-                    r2 = qg(qc, q_get, q_n, row + o_q)
+                    r2 = qg(qc, q_get, nq, row + o_q)
                     r3 = cs(cc, c_set, c_n, row + o_ci)
                     r4 = cstep(cc, t, dt, 1)
-                    r5 = cg(cc, c_get, c_gn, row + o_co)
+                    r5 = cg(cc, c_get, nc, row + o_co)
                 else:
                     r1 = pg(pc, p_get, p_n, row + o_p, p_n)
-                    r2 = qg(qc, q_get, q_n, row + o_q, q_n)
+                    r2 = qg(qc, q_get, nq, row + o_q, nq)
                     r3 = cs(cc, c_set, c_n, row + o_ci, c_n)
                     r4 = cstep(cc, t, dt, True, *fl3)
-                    r5 = cg(cc, c_get, c_gn, row + o_co, c_gn)
+                    r5 = cg(cc, c_get, nc, row + o_co, nc)
                 if r1 | r2 | r3 | r4 | r5:
                     for raw, r, what in ((rp, r1, "get"), (rq, r2, "get"), (rc, r3, "set"), (rc, r4, "doStep"),
                                          (rc, r5, "get")):

@@ -29,7 +29,7 @@ class FmuCalls(C.Structure):
 
 
 class Io(C.Structure):
-    _fields_ = [("vr", C.c_void_p), ("n", C.c_size_t), ("offset", C.c_size_t)]
+    _fields_ = [("vr", C.c_void_p), ("n", C.c_size_t), ("offset", C.c_size_t), ("n_short", C.c_size_t)]
 
 
 _LOADED: dict[str, object] = {}

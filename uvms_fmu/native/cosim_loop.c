@@ -6,7 +6,8 @@
  * uvms_fmu/native/__init__.py. Only FMI's function-pointer signatures are used (no FMI headers).
  *
  * Per step k (t = k dt), into row r of the log buffer (r = k / le when k % le == 0, else the scratch
- * row n_log):
+ * row n_log; on those unlogged steps each get reads only its first n_short values, what the next
+ * call needs):
  *   planner.get(p_vr -> row + o_p); plant.get(q_vr -> row + o_q); ctrl.set(c_vr <- row + o_ci);
  *   ctrl.doStep(t, dt); ctrl.get(cg_vr -> row + o_co); if k == n_steps: stop;
  *   plant.set(qs_vr <- row + o_qs); plant.doStep(t, dt); planner.doStep(t, dt).
@@ -40,7 +41,8 @@ typedef struct {
 typedef struct {
     const uint32_t *vr;
     size_t n;
-    size_t offset; /* in doubles, within a row */
+    size_t offset;  /* in doubles, within a row */
+    size_t n_short; /* the values read on a step that is not logged (a prefix of vr) */
 } uvms_io;
 
 #define FAIL(call, st) do { *k_fail = k; return (call) | ((st) << 8); } while (0)
@@ -54,13 +56,16 @@ UVMS_EXPORT int uvms_cosim_loop(int fmi, const uvms_fmu_calls *planner, const uv
     int st;
     for (long k = k0; k < k1 && k <= n_steps; k++) {
         double t = (double)k * dt;
-        double *row = buf + (size_t)(k % le == 0 ? k / le : n_log) * row_len;
+        const int logged = k % le == 0;
+        double *row = buf + (size_t)(logged ? k / le : n_log) * row_len;
+        const size_t np = logged ? p_get->n : p_get->n_short, nq = logged ? q_get->n : q_get->n_short;
+        const size_t nc = logged ? c_get->n : c_get->n_short;
         if (fmi == 2) {
-            if ((st = ((get2_fn)planner->get)(planner->c, p_get->vr, p_get->n, row + p_get->offset)) > 1) FAIL(1, st);
-            if ((st = ((get2_fn)plant->get)(plant->c, q_get->vr, q_get->n, row + q_get->offset)) > 1) FAIL(2, st);
+            if ((st = ((get2_fn)planner->get)(planner->c, p_get->vr, np, row + p_get->offset)) > 1) FAIL(1, st);
+            if ((st = ((get2_fn)plant->get)(plant->c, q_get->vr, nq, row + q_get->offset)) > 1) FAIL(2, st);
             if ((st = ((set2_fn)ctrl->set)(ctrl->c, c_set->vr, c_set->n, row + c_set->offset)) > 1) FAIL(3, st);
             if ((st = ((step2_fn)ctrl->step)(ctrl->c, t, dt, 1)) > 1) FAIL(4, st);
-            if ((st = ((get2_fn)ctrl->get)(ctrl->c, c_get->vr, c_get->n, row + c_get->offset)) > 1) FAIL(5, st);
+            if ((st = ((get2_fn)ctrl->get)(ctrl->c, c_get->vr, nc, row + c_get->offset)) > 1) FAIL(5, st);
             if (k == n_steps) break;
             if ((st = ((set2_fn)plant->set)(plant->c, q_set->vr, q_set->n, row + q_set->offset)) > 1) FAIL(6, st);
             if ((st = ((step2_fn)plant->step)(plant->c, t, dt, 1)) > 1) FAIL(7, st);
@@ -68,14 +73,14 @@ UVMS_EXPORT int uvms_cosim_loop(int fmi, const uvms_fmu_calls *planner, const uv
         } else {
             bool ev = false, term = false, early = false;
             double last = 0.0;
-            if ((st = ((get3_fn)planner->get)(planner->c, p_get->vr, p_get->n, row + p_get->offset, p_get->n)) > 1)
+            if ((st = ((get3_fn)planner->get)(planner->c, p_get->vr, np, row + p_get->offset, np)) > 1)
                 FAIL(1, st);
-            if ((st = ((get3_fn)plant->get)(plant->c, q_get->vr, q_get->n, row + q_get->offset, q_get->n)) > 1)
+            if ((st = ((get3_fn)plant->get)(plant->c, q_get->vr, nq, row + q_get->offset, nq)) > 1)
                 FAIL(2, st);
             if ((st = ((set3_fn)ctrl->set)(ctrl->c, c_set->vr, c_set->n, row + c_set->offset, c_set->n)) > 1)
                 FAIL(3, st);
             if ((st = ((step3_fn)ctrl->step)(ctrl->c, t, dt, true, &ev, &term, &early, &last)) > 1) FAIL(4, st);
-            if ((st = ((get3_fn)ctrl->get)(ctrl->c, c_get->vr, c_get->n, row + c_get->offset, c_get->n)) > 1)
+            if ((st = ((get3_fn)ctrl->get)(ctrl->c, c_get->vr, nc, row + c_get->offset, nc)) > 1)
                 FAIL(5, st);
             if (k == n_steps) break;
             if ((st = ((set3_fn)plant->set)(plant->c, q_set->vr, q_set->n, row + q_set->offset, q_set->n)) > 1)
