@@ -135,6 +135,8 @@ typedef struct {
     double m, h[3], I[6];
 } vrbi;
 
+#define UVMS_C2(x) ((const double (*)[2])(x)) /* as UVMS_C3: pairs {A[j], V[j]} */
+
 /* y = I x = [m x_l - h x x_a; h x x_l + Ib x_a] (the 6 x 6 product without its structural zeros) */
 static inline void vrbi_vec(const vrbi *I, const double x[6], double y[6])
 {
@@ -148,30 +150,11 @@ static inline void vrbi_vec(const vrbi *I, const double x[6], double y[6])
     y[0] = y0; y[1] = y1; y[2] = y2; y[3] = y3; y[4] = y4; y[5] = y5;
 }
 
-/* The link's inertia (mass m, first moment h, rotational inertia Ib at its origin, in its frame)
- * at the vehicle origin for the link frame at (R, p): with a = R h (RBDA eq. 2.66, as rigidbody.c's
- * rbi_add_transformed) h' = a + m p and
+/* A link's inertia (mass m, first moment h, rotational inertia Ib at its origin, in its frame)
+ * at the vehicle origin for the link frame at (R, p) (link_wrench, below): with a = R h (RBDA
+ * eq. 2.66, as rigidbody.c's rbi_add_transformed) h' = a + m p and
  *   Ib' = R Ib R^T - (p a^T + a p^T) + (2 a.p + m p.p) 1 - m p p^T
  *       = R Ib R^T - (p g^T + g p^T) + 2 (g.p) 1,  g = a + (m / 2) p  (equal up to rounding) */
-static void vrbi_of_link(double m, const double h[3], const double (*Ib)[3], const double (*R)[3],
-                         const double p[3], vrbi *o)
-{
-    double a[3], g[3], RI[3][3];
-    uvms_mat3_vec(R, h, a);
-    uvms_mat3_mul(R, Ib, RI);
-    uvms_axpy3(0.5 * m, p, a, g);
-    uvms_axpy3(m, p, a, o->h);
-    double d = 2.0 * uvms_dot3(g, p);
-    o->m = m;
-#define IB(i, j) (RI[i][0] * R[j][0] + RI[i][1] * R[j][1] + RI[i][2] * R[j][2] - (p[i] * g[j] + g[i] * p[j]))
-    o->I[0] = IB(0, 0) + d;
-    o->I[1] = IB(0, 1);
-    o->I[2] = IB(0, 2);
-    o->I[3] = IB(1, 1) + d;
-    o->I[4] = IB(1, 2);
-    o->I[5] = IB(2, 2) + d;
-#undef IB
-}
 
 /* out = V x w = [V_w x w_l + V_l x w_w; V_w x w_w] (motion cross product; rnea's v x (S qd)) */
 static inline void cross_motion(const double V[6], const double w[6], double out[6])
@@ -203,15 +186,6 @@ static inline void add6(double a[6], const double b[6]) /* a += b */
     a[5] = a[5] + b[5];
 }
 
-/* f -= [F; r x F] (an external force F at the point r) */
-static inline void sub_force_at(const double r[3], const double F[3], double f[6])
-{
-    double c[3];
-    uvms_cross(r, F, c);
-    uvms_sub3(f, F, f);
-    uvms_sub3(f + 3, c, f + 3);
-}
-
 /* R = G Rz(q) for c = cos q, s = sin q: R's columns [c G_0 + s G_1, c G_1 - s G_0, G_2] */
 static inline void turn_z(const double (*G)[3], double c, double s, double (*R)[3])
 {
@@ -224,6 +198,113 @@ static inline void turn_z(const double (*G)[3], double c, double s, double (*R)[
     R[0][0] = r00; R[0][1] = r01;
     R[1][0] = r10; R[1][1] = r11;
     R[2][0] = r20; R[2][1] = r21;
+}
+
+/* Link b's inertia I_b at the vehicle origin (into *o, as above) and its wrench
+ * f_b = I_b A + V x* (I_b V) - f_ext_b (into f), for the link's joint frame at (R, p) in the vehicle
+ * frame, its velocity V and bias acceleration A side by side in AV[j] = {A[j], V[j]}; with hydro
+ * the weight and buoyancy, - [kf down; (R rh + kf p) x down] (the body-frame wrench moved to the
+ * vehicle origin), with damp PlantModel._link_drag, F on v_perp at the midpoint mid0 = p + R mid
+ * (u0 = R u), - [F; mid0 x F]. One function, so that R, p and the inertia's ten values are loaded
+ * once for all the products (I A and I V share the inertia's values and are taken together); every
+ * sum is the one of the separate helpers (vrbi_vec, uvms_cross_force, uvms_mat3_vec, uvms_cross),
+ * in their order: the values of the former helper-by-helper pass, bitwise. */
+static inline void link_wrench(const uvms_plant_consts *restrict k, int b, const double (*restrict R)[3],
+                               const double *restrict p, const double (*restrict AV)[2], int hydro, int damp,
+                               const double *restrict down, const double *restrict nu_c, vrbi *restrict o,
+                               double *restrict f)
+{
+    const double R00 = R[0][0], R01 = R[0][1], R02 = R[0][2];
+    const double R10 = R[1][0], R11 = R[1][1], R12 = R[1][2];
+    const double R20 = R[2][0], R21 = R[2][1], R22 = R[2][2];
+    const double p0 = p[0], p1 = p[1], p2 = p[2];
+    const double m = k->lm[b], *lh = k->lh[b];
+    const double (*Ib)[3] = UVMS_C3(k->lI[b]);
+    /* the inertia (above): a = R h, RI = R Ib, g = a + (m / 2) p, h' = a + m p, d = 2 g.p, Ib' */
+    const double a0 = R00 * lh[0] + R01 * lh[1] + R02 * lh[2];
+    const double a1 = R10 * lh[0] + R11 * lh[1] + R12 * lh[2];
+    const double a2 = R20 * lh[0] + R21 * lh[1] + R22 * lh[2];
+    const double q00 = R00 * Ib[0][0] + R01 * Ib[1][0] + R02 * Ib[2][0];
+    const double q01 = R00 * Ib[0][1] + R01 * Ib[1][1] + R02 * Ib[2][1];
+    const double q02 = R00 * Ib[0][2] + R01 * Ib[1][2] + R02 * Ib[2][2];
+    const double q10 = R10 * Ib[0][0] + R11 * Ib[1][0] + R12 * Ib[2][0];
+    const double q11 = R10 * Ib[0][1] + R11 * Ib[1][1] + R12 * Ib[2][1];
+    const double q12 = R10 * Ib[0][2] + R11 * Ib[1][2] + R12 * Ib[2][2];
+    const double q20 = R20 * Ib[0][0] + R21 * Ib[1][0] + R22 * Ib[2][0];
+    const double q21 = R20 * Ib[0][1] + R21 * Ib[1][1] + R22 * Ib[2][1];
+    const double q22 = R20 * Ib[0][2] + R21 * Ib[1][2] + R22 * Ib[2][2];
+    const double hm = 0.5 * m;
+    const double g0 = a0 + p0 * hm, g1 = a1 + p1 * hm, g2 = a2 + p2 * hm;
+    const double h0 = a0 + p0 * m, h1 = a1 + p1 * m, h2 = a2 + p2 * m;
+    const double d = 2.0 * (g0 * p0 + g1 * p1 + g2 * p2);
+    const double J0 = (q00 * R00 + q01 * R01 + q02 * R02 - (p0 * g0 + g0 * p0)) + d;
+    const double J1 = q00 * R10 + q01 * R11 + q02 * R12 - (p0 * g1 + g0 * p1);
+    const double J2 = q00 * R20 + q01 * R21 + q02 * R22 - (p0 * g2 + g0 * p2);
+    const double J3 = (q10 * R10 + q11 * R11 + q12 * R12 - (p1 * g1 + g1 * p1)) + d;
+    const double J4 = q10 * R20 + q11 * R21 + q12 * R22 - (p1 * g2 + g1 * p2);
+    const double J5 = (q20 * R20 + q21 * R21 + q22 * R22 - (p2 * g2 + g2 * p2)) + d;
+    o->m = m;
+    o->h[0] = h0; o->h[1] = h1; o->h[2] = h2;
+    o->I[0] = J0; o->I[1] = J1; o->I[2] = J2; o->I[3] = J3; o->I[4] = J4; o->I[5] = J5;
+    /* yz[j] = {y[j], z[j]}: y = I A, z = I V (vrbi_vec's sums), the two side by side (the same
+     * operations on both: the compiler can take each pair as one two-wide operation) */
+    double yz[6][2];
+    for (int l = 0; l < 2; l++) {
+        yz[0][l] = m * AV[0][l] - (h1 * AV[5][l] - h2 * AV[4][l]);
+        yz[1][l] = m * AV[1][l] - (h2 * AV[3][l] - h0 * AV[5][l]);
+        yz[2][l] = m * AV[2][l] - (h0 * AV[4][l] - h1 * AV[3][l]);
+        yz[3][l] = (h1 * AV[2][l] - h2 * AV[1][l]) + (J0 * AV[3][l] + J1 * AV[4][l] + J2 * AV[5][l]);
+        yz[4][l] = (h2 * AV[0][l] - h0 * AV[2][l]) + (J1 * AV[3][l] + J3 * AV[4][l] + J4 * AV[5][l]);
+        yz[5][l] = (h0 * AV[1][l] - h1 * AV[0][l]) + (J2 * AV[3][l] + J4 * AV[4][l] + J5 * AV[5][l]);
+    }
+    const double V0 = AV[0][1], V1 = AV[1][1], V2 = AV[2][1], V3 = AV[3][1], V4 = AV[4][1], V5 = AV[5][1];
+    const double y0 = yz[0][0], y1 = yz[1][0], y2 = yz[2][0], y3 = yz[3][0], y4 = yz[4][0], y5 = yz[5][0];
+    const double z0 = yz[0][1], z1 = yz[1][1], z2 = yz[2][1], z3 = yz[3][1], z4 = yz[4][1], z5 = yz[5][1];
+    /* f = y + V x* z = y + [w x z_l; w x z_a + v x z_l] (uvms_cross_force) */
+    double f0 = y0 + (V4 * z2 - V5 * z1);
+    double f1 = y1 + (V5 * z0 - V3 * z2);
+    double f2 = y2 + (V3 * z1 - V4 * z0);
+    double f3 = y3 + ((V4 * z5 - V5 * z4) + (V1 * z2 - V2 * z1));
+    double f4 = y4 + ((V5 * z3 - V3 * z5) + (V2 * z0 - V0 * z2));
+    double f5 = y5 + ((V3 * z4 - V4 * z3) + (V0 * z1 - V1 * z0));
+    if (hydro) {
+        const double kf = k->kf[b], *rh = k->rh[b], d0 = down[0], d1 = down[1], d2 = down[2];
+        const double r0 = (R00 * rh[0] + R01 * rh[1] + R02 * rh[2]) + p0 * kf;
+        const double r1 = (R10 * rh[0] + R11 * rh[1] + R12 * rh[2]) + p1 * kf;
+        const double r2 = (R20 * rh[0] + R21 * rh[1] + R22 * rh[2]) + p2 * kf;
+        f0 = f0 - d0 * kf;
+        f1 = f1 - d1 * kf;
+        f2 = f2 - d2 * kf;
+        f3 = f3 - (r1 * d2 - r2 * d1);
+        f4 = f4 - (r2 * d0 - r0 * d2);
+        f5 = f5 - (r0 * d1 - r1 * d0);
+    }
+    if (damp) {
+        const double *mid = k->mid[b], *u = k->u[b];
+        const double m0 = p0 + (R00 * mid[0] + R01 * mid[1] + R02 * mid[2]);
+        const double m1 = p1 + (R10 * mid[0] + R11 * mid[1] + R12 * mid[2]);
+        const double m2 = p2 + (R20 * mid[0] + R21 * mid[1] + R22 * mid[2]);
+        const double u0 = R00 * u[0] + R01 * u[1] + R02 * u[2];
+        const double u1 = R10 * u[0] + R11 * u[1] + R12 * u[2];
+        const double u2 = R20 * u[0] + R21 * u[1] + R22 * u[2];
+        /* v_point = V_l + w x mid0 - nu_c (relative to the water); v_perp = v_point - (v_point . u) u */
+        double v0 = V0 + (V4 * m2 - V5 * m1) - nu_c[0];
+        double v1 = V1 + (V5 * m0 - V3 * m2) - nu_c[1];
+        double v2 = V2 + (V3 * m1 - V4 * m0) - nu_c[2];
+        const double vu = -(v0 * u0 + v1 * u1 + v2 * u2);
+        v0 = v0 + u0 * vu;
+        v1 = v1 + u1 * vu;
+        v2 = v2 + u2 * vu;
+        const double s = k->kd[b] * sqrt(v0 * v0 + v1 * v1 + v2 * v2);
+        const double F0 = v0 * s, F1 = v1 * s, F2 = v2 * s;
+        f0 = f0 - F0;
+        f1 = f1 - F1;
+        f2 = f2 - F2;
+        f3 = f3 - (m1 * F2 - m2 * F1);
+        f4 = f4 - (m2 * F0 - m0 * F2);
+        f5 = f5 - (m0 * F1 - m1 * F0);
+    }
+    f[0] = f0; f[1] = f1; f[2] = f2; f[3] = f3; f[4] = f4; f[5] = f5;
 }
 
 /* uvms_body_terms, also handing out the joints' motion axes S[i] = S_(i+1) and the links' inertias
@@ -256,13 +337,14 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
         }
     }
     /* forward along the chain: link b = i + 1's joint frame at (Rw, pw) in the vehicle frame (its
-     * z axis is the joint's: z = Rw e_z), velocity V, bias acceleration A */
-    /* (Rw, pw, A: initialised for the compilers' flow analysis; link 1 sets them) */
-    double Rw[3][3] = {{0.0}}, pw[3] = {0.0, 0.0, 0.0}, V[6], A[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-    memcpy(V, nu, sizeof V);
+     * z axis is the joint's: z = Rw e_z), velocity V, bias acceleration A, side by side in
+     * AV[j] = {A[j], V[j]} (link_wrench takes the two through the inertia together) */
+    /* (Rw, pw: initialised for the compilers' flow analysis; link 1 sets them) */
+    double Rw[3][3] = {{0.0}}, pw[3] = {0.0, 0.0, 0.0};
+    double AV[6][2] = {{0.0, nu[0]}, {0.0, nu[1]}, {0.0, nu[2]}, {0.0, nu[3]}, {0.0, nu[4]}, {0.0, nu[5]}};
     for (int i = 0; i < m; i++) {
         const int b = i + 1;
-        double w[6], cb[6], *Si = S[i], *fb = f[b];
+        double *Si = S[i];
         if (i == 0) { /* the first joint's parent is the vehicle */
             turn_z(UVMS_C3(k->Fd[0]), cq[0], sq[0], Rw);
             memcpy(pw, k->pd[0], sizeof pw);
@@ -273,45 +355,22 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
             turn_z(UVMS_C3(G), cq[i], sq[i], Rw);
             uvms_add3(pw, dp, pw);
         }
+        double w[6], cb[6], V[6], *fb = f[b];
         Si[3] = Rw[0][2];
         Si[4] = Rw[1][2];
         Si[5] = Rw[2][2];
         uvms_cross(pw, Si + 3, Si); /* S = [p x z; z] */
         uvms_scale3(qd[i], Si, w); /* w = S qd */
         uvms_scale3(qd[i], Si + 3, w + 3);
-        add6(V, w);
-        cross_motion(V, w, cb); /* A += V x (S qd) */
-        add6(A, cb);
-        /* f_b = I_b A + V x* (I_b V) - f_ext_b */
-        vrbi *Ib = &I[b];
-        double IV[6], cf[6];
-        vrbi_of_link(k->lm[b], k->lh[b], UVMS_C3(k->lI[b]), UVMS_C3(Rw), pw, Ib);
-        vrbi_vec(Ib, A, fb);
-        vrbi_vec(Ib, V, IV);
-        uvms_cross_force(V, IV, cf);
-        add6(fb, cf);
-        if (hydro) { /* - [kf down; (R rh + kf p) x down]: the body-frame wrench moved to the vehicle origin */
-            double r[3], F[3];
-            uvms_mat3_vec(Rw, k->rh[b], r);
-            uvms_axpy3(k->kf[b], pw, r, r);
-            uvms_scale3(k->kf[b], down, F);
-            uvms_sub3(fb, F, fb);
-            uvms_cross(r, down, F);
-            uvms_sub3(fb + 3, F, fb + 3);
-        }
-        if (damp) { /* - _link_drag: F on v_perp at the midpoint mid0 = p + R mid, u0 = R u */
-            double mid0[3], u0[3], vp[3], c[3], F[3];
-            uvms_mat3_vec(Rw, k->mid[b], mid0);
-            uvms_add3(pw, mid0, mid0);
-            uvms_mat3_vec(Rw, k->u[b], u0);
-            uvms_cross(V + 3, mid0, c);
-            vp[0] = V[0] + c[0] - nu_c[0]; /* v_point, relative to the water */
-            vp[1] = V[1] + c[1] - nu_c[1];
-            vp[2] = V[2] + c[2] - nu_c[2];
-            uvms_axpy3(-uvms_dot3(vp, u0), u0, vp, vp); /* v_perp = v_point - (v_point . u) u */
-            uvms_scale3(k->kd[b] * sqrt(uvms_dot3(vp, vp)), vp, F);
-            sub_force_at(mid0, F, fb);
-        }
+        /* V += S qd; A += V x (S qd) (written out: -O2 does not unroll these loops) */
+        V[0] = AV[0][1] + w[0]; V[1] = AV[1][1] + w[1]; V[2] = AV[2][1] + w[2];
+        V[3] = AV[3][1] + w[3]; V[4] = AV[4][1] + w[4]; V[5] = AV[5][1] + w[5];
+        AV[0][1] = V[0]; AV[1][1] = V[1]; AV[2][1] = V[2]; AV[3][1] = V[3]; AV[4][1] = V[4]; AV[5][1] = V[5];
+        cross_motion(V, w, cb);
+        AV[0][0] = AV[0][0] + cb[0]; AV[1][0] = AV[1][0] + cb[1]; AV[2][0] = AV[2][0] + cb[2];
+        AV[3][0] = AV[3][0] + cb[3]; AV[4][0] = AV[4][0] + cb[4]; AV[5][0] = AV[5][0] + cb[5];
+        /* f_b = I_b A + V x* (I_b V) - f_ext_b (link_wrench, which also hands out I_b) */
+        link_wrench(k, b, UVMS_C3(Rw), pw, UVMS_C2(AV), hydro, damp, down, nu_c, &I[b], fb);
     }
     /* backward: Ft = sum_(k >= b) f_k, tau; Ic = sum_(k >= b) I_k, the mass matrix's columns */
     double Ft[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
@@ -330,7 +389,10 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
             Mi[6 + i] = dot6(S[i], Mi) + ch->armature[i];
         }
     }
-    for (int r = 0; r < 6; r++) h[r] = f[0][r] + Ft[r];
+    /* h[0:6] in hv, stored at the end (h may alias the parameters, as far as the compiler knows;
+     * the sums written out, in pairs: -O2 does not unroll these loops) */
+    double hv[6] = {f[0][0] + Ft[0], f[0][1] + Ft[1], f[0][2] + Ft[2], f[0][3] + Ft[3], f[0][4] + Ft[4],
+                    f[0][5] + Ft[5]};
     if (M) { /* M[0:6, 0:6] = I_0 + Ic_1 (+ M_A) = [[m 1, S(h)^T], [S(h), Ib]], lower triangle */
         const double mt = I0.m + Ic.m;
         double e[3], J[6];
@@ -358,21 +420,28 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
     if (added) {
         const double *MA = p->added_mass;
         double a[6], c1[3], c2[3], c3[3], nd[3];
-        for (int r = 0; r < 6; r++) a[r] = MA[r] * nu_r[r];
+        a[0] = MA[0] * nu_r[0]; a[1] = MA[1] * nu_r[1]; a[2] = MA[2] * nu_r[2];
+        a[3] = MA[3] * nu_r[3]; a[4] = MA[4] * nu_r[4]; a[5] = MA[5] * nu_r[5];
         uvms_cross(nu_r + 3, a, c1);
         uvms_cross(nu_r + 3, a + 3, c2);
         uvms_cross(nu_r, a, c3);
         uvms_cross(nu + 3, nu_c, nd); /* nudot_c = [-omega x nu_c; 0] */
-        for (int r = 0; r < 3; r++) {
-            h[r] = h[r] + c1[r] - MA[r] * (-nd[r]);
-            h[3 + r] = h[3 + r] + (c2[r] + c3[r]);
-        }
+        hv[0] = hv[0] + c1[0] - MA[0] * (-nd[0]);
+        hv[1] = hv[1] + c1[1] - MA[1] * (-nd[1]);
+        hv[2] = hv[2] + c1[2] - MA[2] * (-nd[2]);
+        hv[3] = hv[3] + (c2[0] + c3[0]);
+        hv[4] = hv[4] + (c2[1] + c3[1]);
+        hv[5] = hv[5] + (c2[2] + c3[2]);
     }
     if (vdamp) {
         const double *Dl = p->linear_damping, *Dq = p->quadratic_damping;
-        for (int r = 0; r < 6; r++) h[r] = h[r] + (Dl[r] + Dq[r] * fabs(nu_r[r])) * nu_r[r];
-        for (int j = 0; j < m; j++) h[6 + j] = h[6 + j] + ch->friction[j] * qd[j];
+#define DAMP(r) hv[r] = hv[r] + (Dl[r] + Dq[r] * fabs(nu_r[r])) * nu_r[r]
+        DAMP(0); DAMP(1); DAMP(2); DAMP(3); DAMP(4); DAMP(5);
+#undef DAMP
     }
+    h[0] = hv[0]; h[1] = hv[1]; h[2] = hv[2]; h[3] = hv[3]; h[4] = hv[4]; h[5] = hv[5];
+    if (vdamp)
+        for (int j = 0; j < m; j++) h[6 + j] = h[6 + j] + ch->friction[j] * qd[j];
 }
 
 void uvms_body_terms(const uvms_params *p, const uvms_chain *ch, const uvms_plant_consts *k, int terms,
@@ -780,6 +849,32 @@ static int derivative(const uvms_plant_model *pm, const double *X, const angles_
 static void ee_position(const uvms_plant_model *pm, const double *xi, const double (*R_nb)[3], const double *cq,
                         const double *sq, double p[3]);
 
+/* out = X + h k over n values, two at a time (the pairs are independent, so the compiler can take
+ * them as one two-wide operation; each value is X[i] + h * k[i], as the plain loop) */
+static inline void rk_axpy(int n, const double *restrict X, double h, const double *restrict k,
+                           double *restrict out)
+{
+    int i = 0;
+    for (; i + 2 <= n; i += 2) {
+        out[i] = X[i] + h * k[i];
+        out[i + 1] = X[i + 1] + h * k[i + 1];
+    }
+    if (i < n) out[i] = X[i] + h * k[i];
+}
+
+/* out = X + h6 (k1 + 2 k2 + 2 k3 + k4), the RK4 combination, likewise two at a time */
+static inline void rk_combine(int n, const double *restrict X, double h6, const double *restrict k1,
+                              const double *restrict k2, const double *restrict k3, const double *restrict k4,
+                              double *restrict out)
+{
+    int i = 0;
+    for (; i + 2 <= n; i += 2) {
+        out[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        out[i + 1] = X[i + 1] + h6 * (k1[i + 1] + 2.0 * k2[i + 1] + 2.0 * k3[i + 1] + k4[i + 1]);
+    }
+    if (i < n) out[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
 /* uvms_plant_step; with p_ee not NULL also the end-effector position of the new state (NED), from the
  * new angles' cosines and sines by the angle sum from the step's first (angles_near) */
 static int plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
@@ -816,16 +911,16 @@ static int plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt
     clip_tau(pm, tau_q, tau_c);
     angles_of(X + 3, X + 6, m, &t0);
     if ((rc = derivative(pm, X, &t0, c_c, tau_c, vc, seg, k1, msg, msg_len))) return rc;
-    for (int i = 0; i < nx; i++) Xs[i] = X[i] + h2 * k1[i];
+    rk_axpy(nx, X, h2, k1, Xs);
     angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
     if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k2, msg, msg_len))) return rc;
-    for (int i = 0; i < nx; i++) Xs[i] = X[i] + h2 * k2[i];
+    rk_axpy(nx, X, h2, k2, Xs);
     angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
     if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k3, msg, msg_len))) return rc;
-    for (int i = 0; i < nx; i++) Xs[i] = X[i] + dt * k3[i];
+    rk_axpy(nx, X, dt, k3, Xs);
     angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
     if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k4, msg, msg_len))) return rc;
-    for (int i = 0; i < nx; i++) Xs[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    rk_combine(nx, X, h6, k1, k2, k3, k4, Xs);
     if (uvms_finite_probe(Xs, nx) != 0.0 &&
         (rc = uvms_check_finite("plant state after the step", Xs, nx, msg, msg_len)))
         return rc;
