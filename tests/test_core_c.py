@@ -25,7 +25,26 @@ from uvms_fmu.plant import Plant, PlantModel, PlantSwitches
 from uvms_fmu.preset import load_uvms
 from uvms_fmu.rigidbody import build_chain, crba, end_effector_pose, rnea
 
-PRESETS = {"alpha5": load_uvms(), "bravo7_like": load_uvms(arm="bravo7_like")}
+
+
+def with_general_link_inertias(params, seed: int = 5):
+    """params with every link's rotational inertia replaced by a random positive definite one with
+    three distinct principal moments about arbitrary axes (the preset links are axially symmetric,
+    which the C core's rotated-inertia form stores with one rank-one term: this takes the two-term
+    path, uvms_plant_consts rn = 2)."""
+    rng = np.random.default_rng(seed)
+    joints = []
+    for j in params.arm.joints:
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        ev = np.sort(np.trace(j.link.inertia) / 3 * rng.uniform(0.4, 1.6, 3))
+        ev[2] = min(ev[2], 0.95 * (ev[0] + ev[1]))  # a physical inertia: triangle inequality
+        inertia = Q @ np.diag(ev) @ Q.T
+        joints.append(replace(j, link=replace(j.link, inertia=0.5 * (inertia + inertia.T))))
+    return replace(params, arm=replace(params.arm, joints=type(params.arm.joints)(joints)))
+
+
+PRESETS = {"alpha5": load_uvms(), "bravo7_like": load_uvms(arm="bravo7_like"),
+           "alpha5_general_inertia": with_general_link_inertias(load_uvms())}
 N_STATES = 20
 REL = 1e-9
 ABS_RB = 1e-12
@@ -231,6 +250,16 @@ def test_sym_pinv_by_jacobi_matches_lapack_on_well_conditioned_and_rank_deficien
 
 
 # --------------------------------------------------------------------------- plant
+def test_rotated_inertia_terms_follow_the_links_symmetry(lib):
+    """uvms_plant_consts stores each link's inertia as a 1 + sum of rank-one terms: one for the
+    presets' axially symmetric links, two for general ones (every test above and below runs on
+    both kinds through the arm fixture)."""
+    for name, want in (("alpha5", 1), ("bravo7_like", 1), ("alpha5_general_inertia", 2)):
+        params = PRESETS[name]
+        pm = plant_model_c(lib, params)
+        assert list(pm.k.rn)[1:params.n_joints + 1] == [want] * params.n_joints, name
+
+
 def plant_model_c(lib, params, sw=PlantSwitches()):
     pm = cp.uvms_plant_model()
     m = msgbuf()

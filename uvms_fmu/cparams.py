@@ -93,7 +93,9 @@ class uvms_plant_consts(C.Structure):
                 ("lh", _a(_D, MAX_JOINTS + 1, 3)), ("lI", _a(_D, MAX_JOINTS + 1, 3, 3)),
                 ("mid", _a(_D, MAX_JOINTS + 1, 3)), ("u", _a(_D, MAX_JOINTS + 1, 3)),
                 ("kd", _a(_D, MAX_JOINTS + 1)), ("kf", _a(_D, MAX_JOINTS + 1)),
-                ("rh", _a(_D, MAX_JOINTS + 1, 3)), ("slope", _a(_D, MAX_CURVE))]
+                ("rh", _a(_D, MAX_JOINTS + 1, 3)), ("slope", _a(_D, MAX_CURVE)),
+                ("ra", _a(_D, MAX_JOINTS + 1)), ("rb", _a(_D, MAX_JOINTS + 1, 2)),
+                ("ru", _a(_D, MAX_JOINTS + 1, 2, 3)), ("rn", _a(_I, MAX_JOINTS + 1))]
 
 
 class uvms_plant_model(C.Structure):

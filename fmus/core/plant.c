@@ -14,6 +14,7 @@
  * plant.py up to rounding (tests/test_core_c.py). The nominal model (nominal.c) uses the same
  * uvms_body_terms, with M.
  */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -52,6 +53,43 @@ static void joint_frame(const double a_in[3], uvms_mat3 P)
     }
 }
 
+/* A symmetric I (3 x 3) as ra 1 + sum_(t < rn) rb[t] ru[t] ru[t]^T (uvms_plant_consts): with I's
+ * eigenvalues l_lo <= l_mid <= l_hi and unit eigenvectors v (Jacobi, linalg.c),
+ *   I = sum l v v^T = l_mid 1 + (l_lo - l_mid) v_lo v_lo^T + (l_hi - l_mid) v_hi v_hi^T
+ * (sum v v^T = 1), equal to I up to the decomposition's rounding (a few ulp of |I|). A term with
+ * |l - l_mid| <= 16 eps max |l| is rounding (a body symmetric about an axis: two equal eigenvalues)
+ * and is dropped, the other one first: rn = 1 (rn = 0 with rb[0] = 0: I isotropic). */
+static void inertia_axes(const double (*I)[3], double *ra, double rb[2], double (*ru)[3], int *rn)
+{
+    double A[6][6], w[6], V[6][6];
+    memset(A, 0, sizeof A);
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) A[r][c] = I[r][c];
+    uvms_jacobi_eig(3, A, w, V);
+    int o[3] = {0, 1, 2}; /* the eigenvalues' order */
+    for (int i = 0; i < 2; i++)
+        for (int j = 0; j < 2 - i; j++)
+            if (w[o[j + 1]] < w[o[j]]) {
+                int t = o[j];
+                o[j] = o[j + 1];
+                o[j + 1] = t;
+            }
+    double big = fmax(fabs(w[o[0]]), fabs(w[o[2]])), tol = 16.0 * DBL_EPSILON * big;
+    int n = 0;
+    *ra = w[o[1]];
+    rb[0] = rb[1] = 0.0;
+    memset(ru, 0, 2 * sizeof *ru);
+    ru[0][0] = ru[1][0] = 1.0;
+    for (int e = 0; e < 3; e += 2) {
+        double d = w[o[e]] - w[o[1]];
+        if (!(fabs(d) > tol)) continue;
+        rb[n] = d;
+        for (int c = 0; c < 3; c++) ru[n][c] = V[c][o[e]];
+        n++;
+    }
+    *rn = n;
+}
+
 void uvms_plant_consts_build(const uvms_params *p, const uvms_chain *ch, uvms_plant_consts *k)
 {
     int m = ch->m;
@@ -82,6 +120,7 @@ void uvms_plant_consts_build(const uvms_params *p, const uvms_chain *ch, uvms_pl
         uvms_mat3_tvec(Pb, h, k->lh[b]);
         uvms_mat3_mul(I, Pb, IP);
         uvms_mat3_mul_tn(Pb, IP, k->lI[b]);
+        if (b > 0) inertia_axes(UVMS_C3(k->lI[b]), &k->ra[b], k->rb[b], k->ru[b], &k->rn[b]);
     }
     for (int b = 1; b <= m; b++) {
         const double (*Pb)[3] = UVMS_C3(P[b]);
@@ -206,9 +245,9 @@ static inline void turn_z(const double (*G)[3], double c, double s, double (*R)[
  * the weight and buoyancy, - [kf down; (R rh + kf p) x down] (the body-frame wrench moved to the
  * vehicle origin), with damp PlantModel._link_drag, F on v_perp at the midpoint mid0 = p + R mid
  * (u0 = R u), - [F; mid0 x F]. One function, so that R, p and the inertia's ten values are loaded
- * once for all the products (I A and I V share the inertia's values and are taken together); every
- * sum is the one of the separate helpers (vrbi_vec, uvms_cross_force, uvms_mat3_vec, uvms_cross),
- * in their order: the values of the former helper-by-helper pass, bitwise. */
+ * once for all the products (I A and I V share the inertia's values and are taken together); past
+ * the inertia (R Ib R^T from Ib's axes, below) every sum is the one of the separate helpers
+ * (vrbi_vec, uvms_cross_force, uvms_mat3_vec, uvms_cross), in their order. */
 static inline void link_wrench(const uvms_plant_consts *restrict k, int b, const double (*restrict R)[3],
                                const double *restrict p, const double (*restrict AV)[2], int hydro, int damp,
                                const double *restrict down, const double *restrict nu_c, vrbi *restrict o,
@@ -219,30 +258,38 @@ static inline void link_wrench(const uvms_plant_consts *restrict k, int b, const
     const double R20 = R[2][0], R21 = R[2][1], R22 = R[2][2];
     const double p0 = p[0], p1 = p[1], p2 = p[2];
     const double m = k->lm[b], *lh = k->lh[b];
-    const double (*Ib)[3] = UVMS_C3(k->lI[b]);
-    /* the inertia (above): a = R h, RI = R Ib, g = a + (m / 2) p, h' = a + m p, d = 2 g.p, Ib' */
+    /* the inertia (above): a = R h, g = a + (m / 2) p, h' = a + m p, and Ib' with
+     * R Ib R^T = ra 1 + sum_t rb[t] (R ru[t]) (R ru[t])^T (Ib's axes, uvms_plant_consts: equal to
+     * R Ib R^T up to rounding, for 9 + 9 products per term instead of R Ib's 27 and 18 more; one
+     * term for the presets' links, symmetric about an axis), its diagonal's d = 2 g.p + ra */
     const double a0 = R00 * lh[0] + R01 * lh[1] + R02 * lh[2];
     const double a1 = R10 * lh[0] + R11 * lh[1] + R12 * lh[2];
     const double a2 = R20 * lh[0] + R21 * lh[1] + R22 * lh[2];
-    const double q00 = R00 * Ib[0][0] + R01 * Ib[1][0] + R02 * Ib[2][0];
-    const double q01 = R00 * Ib[0][1] + R01 * Ib[1][1] + R02 * Ib[2][1];
-    const double q02 = R00 * Ib[0][2] + R01 * Ib[1][2] + R02 * Ib[2][2];
-    const double q10 = R10 * Ib[0][0] + R11 * Ib[1][0] + R12 * Ib[2][0];
-    const double q11 = R10 * Ib[0][1] + R11 * Ib[1][1] + R12 * Ib[2][1];
-    const double q12 = R10 * Ib[0][2] + R11 * Ib[1][2] + R12 * Ib[2][2];
-    const double q20 = R20 * Ib[0][0] + R21 * Ib[1][0] + R22 * Ib[2][0];
-    const double q21 = R20 * Ib[0][1] + R21 * Ib[1][1] + R22 * Ib[2][1];
-    const double q22 = R20 * Ib[0][2] + R21 * Ib[1][2] + R22 * Ib[2][2];
+    const double *u1 = k->ru[b][0], b1 = k->rb[b][0];
+    const double w0 = R00 * u1[0] + R01 * u1[1] + R02 * u1[2];
+    const double w1 = R10 * u1[0] + R11 * u1[1] + R12 * u1[2];
+    const double w2 = R20 * u1[0] + R21 * u1[1] + R22 * u1[2];
+    const double v0 = b1 * w0, v1 = b1 * w1, v2 = b1 * w2;
+    double c0 = v0 * w0, c1 = v0 * w1, c2 = v0 * w2, c3 = v1 * w1, c4 = v1 * w2, c5 = v2 * w2;
+    if (k->rn[b] > 1) {
+        const double *u2 = k->ru[b][1], b2 = k->rb[b][1];
+        const double t0 = R00 * u2[0] + R01 * u2[1] + R02 * u2[2];
+        const double t1 = R10 * u2[0] + R11 * u2[1] + R12 * u2[2];
+        const double t2 = R20 * u2[0] + R21 * u2[1] + R22 * u2[2];
+        const double s0 = b2 * t0, s1 = b2 * t1, s2 = b2 * t2;
+        c0 = c0 + s0 * t0; c1 = c1 + s0 * t1; c2 = c2 + s0 * t2;
+        c3 = c3 + s1 * t1; c4 = c4 + s1 * t2; c5 = c5 + s2 * t2;
+    }
     const double hm = 0.5 * m;
     const double g0 = a0 + p0 * hm, g1 = a1 + p1 * hm, g2 = a2 + p2 * hm;
     const double h0 = a0 + p0 * m, h1 = a1 + p1 * m, h2 = a2 + p2 * m;
-    const double d = 2.0 * (g0 * p0 + g1 * p1 + g2 * p2);
-    const double J0 = (q00 * R00 + q01 * R01 + q02 * R02 - (p0 * g0 + g0 * p0)) + d;
-    const double J1 = q00 * R10 + q01 * R11 + q02 * R12 - (p0 * g1 + g0 * p1);
-    const double J2 = q00 * R20 + q01 * R21 + q02 * R22 - (p0 * g2 + g0 * p2);
-    const double J3 = (q10 * R10 + q11 * R11 + q12 * R12 - (p1 * g1 + g1 * p1)) + d;
-    const double J4 = q10 * R20 + q11 * R21 + q12 * R22 - (p1 * g2 + g1 * p2);
-    const double J5 = (q20 * R20 + q21 * R21 + q22 * R22 - (p2 * g2 + g2 * p2)) + d;
+    const double d = 2.0 * (g0 * p0 + g1 * p1 + g2 * p2) + k->ra[b];
+    const double J0 = (c0 - (p0 * g0 + g0 * p0)) + d;
+    const double J1 = c1 - (p0 * g1 + g0 * p1);
+    const double J2 = c2 - (p0 * g2 + g0 * p2);
+    const double J3 = (c3 - (p1 * g1 + g1 * p1)) + d;
+    const double J4 = c4 - (p1 * g2 + g1 * p2);
+    const double J5 = (c5 - (p2 * g2 + g2 * p2)) + d;
     o->m = m;
     o->h[0] = h0; o->h[1] = h1; o->h[2] = h2;
     o->I[0] = J0; o->I[1] = J1; o->I[2] = J2; o->I[3] = J3; o->I[4] = J4; o->I[5] = J5;

@@ -161,6 +161,11 @@ typedef struct {
     double kf[UVMS_MAX_JOINTS + 1], rh[UVMS_MAX_JOINTS + 1][3];
     /* thrust curve: slope of segment j, (force[j + 1] - force[j]) / (pwm[j + 1] - pwm[j]) */
     double slope[UVMS_MAX_CURVE];
+    /* link b's lI (b >= 1) as ra 1 + sum_(t < rn) rb[t] ru[t] ru[t]^T: ra its middle eigenvalue, ru[t]
+     * the unit eigenvectors of the other two, rb[t] their eigenvalues' differences from ra (a term
+     * of at most rounding size, as for a body symmetric about an axis, is dropped: rn = 1) */
+    double ra[UVMS_MAX_JOINTS + 1], rb[UVMS_MAX_JOINTS + 1][2], ru[UVMS_MAX_JOINTS + 1][2][3];
+    int rn[UVMS_MAX_JOINTS + 1];
 } uvms_plant_consts;
 
 typedef struct {
