@@ -410,37 +410,6 @@ def test_plant_ee_position_ned_matches_numpy_and_the_chain_path(lib, arm):
     assert fn(C.byref(pm), cp.dptr(xi), cp.dptr(p)) == cp.E_NONFINITE
 
 
-def test_plant_step_ee_equals_step_and_gives_the_new_ee_position(lib, arm):
-    """uvms_plant_step_ee: bitwise uvms_plant_step's new state, and the end-effector position there
-    (planner.ee_position_ned), for short steps and for steps that turn the angles by more than the
-    angle-sum range (1/64 rad)."""
-    from uvms_fmu.planner import ee_position_ned
-
-    fn = lib.uvms_plant_step_ee
-    fn.restype = C.c_int
-    fn.argtypes = [C.POINTER(cp.uvms_plant_model), C.POINTER(cp.uvms_plant_state), C.c_double, _DP, _DP,
-                   _DP, _DP, C.c_char_p, C.c_size_t]
-    params = PRESETS[arm]
-    pm, ref = plant_model_c(lib, params), build_chain(params)
-    m, nt = params.n_joints, params.vehicle.n_thrusters
-    rng = np.random.default_rng(26)
-    for k in range(N_STATES):
-        eta, q, nu, qd, c_act, tau_q, v_c = random_plant_inputs(params, rng)
-        eta[4] *= 0.3  # (away from the pitch singularity over a long step)
-        dt = 0.2 if k % 4 == 3 else 0.01
-        c_cmd = rng.uniform(-1.2, 1.2, nt)
-        x1, x2 = plant_state_c(eta, q, nu, qd, c_act), plant_state_c(eta, q, nu, qd, c_act)
-        p = np.full(3, np.nan)
-        msg = msgbuf()
-        args = (dt, cp.dptr(arr(c_cmd)), cp.dptr(arr(tau_q)), cp.dptr(arr(v_c)))
-        assert lib.uvms_plant_step(C.byref(pm), C.byref(x1), *args, msg, len(msg)) == cp.OK, msg.value
-        assert fn(C.byref(pm), C.byref(x2), *args, cp.dptr(p), msg, len(msg)) == cp.OK, msg.value
-        assert bytes(x1) == bytes(x2)
-        xi = np.concatenate((cp.view(x2.eta), cp.view(x2.q)[:m]))
-        assert np.max(np.abs(xi[3:] - np.concatenate((eta, q))[3:])) > (0.02 if dt > 0.1 else 0.0)
-        assert_abs("plant step EE position NED", p, ee_position_ned(ref, xi))
-
-
 # --------------------------------------------------------------------------- nominal
 def test_nominal_task_matches_numpy(lib, arm):
     params = PRESETS[arm]

@@ -10,7 +10,7 @@
  * forming M (aba_solve, at "the plant's solve"; M and its Cholesky factor only as the fallback), the
  * thrust curve is looked up from the previous RK4 stage's segment, and the RK4 stages' sines and
  * cosines come from the first stage's by the angle sum (angles_near). The end-effector position
- * (uvms_plant_ee_position_ned, uvms_plant_step_ee) goes through the same joint frames. All equal to
+ * (uvms_plant_ee_position_ned) goes through the same joint frames. All equal to
  * plant.py up to rounding (tests/test_core_c.py). The nominal model (nominal.c) uses the same
  * uvms_body_terms, with M.
  */
@@ -893,8 +893,6 @@ static int derivative(const uvms_plant_model *pm, const double *X, const angles_
     return UVMS_OK;
 }
 
-static void ee_position(const uvms_plant_model *pm, const double *xi, const double (*R_nb)[3], const double *cq,
-                        const double *sq, double p[3]);
 
 /* out = X + h k over n values, two at a time (the pairs are independent, so the compiler can take
  * them as one two-wide operation; each value is X[i] + h * k[i], as the plain loop) */
@@ -922,10 +920,8 @@ static inline void rk_combine(int n, const double *restrict X, double h6, const 
     if (i < n) out[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
-/* uvms_plant_step; with p_ee not NULL also the end-effector position of the new state (NED), from the
- * new angles' cosines and sines by the angle sum from the step's first (angles_near) */
-static int plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
-                      const double *tau_q, const double v_c_ned[3], double *p_ee, char *msg, size_t msg_len)
+int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
+                    const double *tau_q, const double v_c_ned[3], char *msg, size_t msg_len)
 {
     int rc, m = pm->chain.m, nt = pm->p.n_thr, nx = 12 + 2 * m + nt;
     const double *vc = v_c_ned ? v_c_ned : zero3;
@@ -976,25 +972,7 @@ static int plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt
     memcpy(x->nu, Xs + 6 + m, 6 * sizeof(double));
     memcpy(x->qd, Xs + 12 + m, (size_t)m * sizeof(double));
     memcpy(x->c_act, Xs + 12 + 2 * m, (size_t)nt * sizeof(double));
-    if (p_ee) {
-        uvms_mat3 R, T;
-        angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
-        uvms_rot_rpy_T_sc(t.c, t.s, R, T);
-        ee_position(pm, Xs, UVMS_C3(R), t.c + 3, t.s + 3, p_ee);
-    }
     return UVMS_OK;
-}
-
-int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
-                    const double *tau_q, const double v_c_ned[3], char *msg, size_t msg_len)
-{
-    return plant_step(pm, x, dt, c_cmd, tau_q, v_c_ned, NULL, msg, msg_len);
-}
-
-int uvms_plant_step_ee(const uvms_plant_model *pm, uvms_plant_state *x, double dt, const double *c_cmd,
-                       const double *tau_q, const double v_c_ned[3], double p_ee[3], char *msg, size_t msg_len)
-{
-    return plant_step(pm, x, dt, c_cmd, tau_q, v_c_ned, p_ee, msg, msg_len);
 }
 
 /* planner.ee_position_ned, eta[0:3] + R_nb(Theta) p_ee(q), through the plant's joint frames. With

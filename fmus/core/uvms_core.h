@@ -203,12 +203,6 @@ UVMS_API int uvms_plant_trim(const uvms_plant_model *pm, const double eta[6], co
  * the plant's joint frames (pm->k), the joints' rotations about z. xi = [eta; q] (6 + m). UVMS_OK, or
  * UVMS_E_NONFINITE if p is not finite (xi had a NaN or inf) */
 UVMS_API int uvms_plant_ee_position_ned(const uvms_plant_model *pm, const double *xi, double p[3]);
-/* uvms_plant_step (bitwise the same new state), and p_ee: uvms_plant_ee_position_ned at the new state
- * up to rounding, cheaper (the new angles' sines and cosines by the angle sum from the step's
- * first, as the RK4 stages take theirs). p_ee is left unchanged on error. */
-UVMS_API int uvms_plant_step_ee(const uvms_plant_model *pm, uvms_plant_state *x, double dt,
-                                const double *c_cmd, const double *tau_q, const double v_c_ned[3],
-                                double p_ee[3], char *msg, size_t msg_len);
 
 /* ---------------------------------------------------------------- controller model (nominal.py) */
 typedef struct {
