@@ -212,21 +212,13 @@ static FmuStatus check_parameters(FmuInstance *inst)
     return FMU_OK;
 }
 
-/* 0 if every double of the runs is finite, else NaN: the sum times 0 (a NaN or an infinity makes
- * it NaN; so does a sum that overflows, after which the element-wise pass finds nothing) */
+/* 0 if every double of the runs is finite, else NaN (uvms_finite_probe of each run, summed) */
 static double runs_probe(const char *base, const FmuRun *runs, unsigned n_runs)
 {
-    double s0 = 0.0, s1 = 0.0;
-    for (unsigned r = 0; r < n_runs; r++) {
-        const double *x = (const double *)(base + runs[r].offset);
-        unsigned k = 0, n = runs[r].count;
-        for (; k + 1 < n; k += 2) {
-            s0 += x[k];
-            s1 += x[k + 1];
-        }
-        if (k < n) s0 += x[k];
-    }
-    return (s0 + s1) * 0.0;
+    double s = 0.0;
+    for (unsigned r = 0; r < n_runs; r++)
+        s += uvms_finite_probe((const double *)(base + runs[r].offset), (int)runs[r].count);
+    return s;
 }
 
 /* every Real input (or output) finite. The message's context is `where`, or "DoStep at t = <t>"
