@@ -343,8 +343,8 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
             return addr, count
 
         # ee_d only when the scenario has an end-effector goal (the planner computes it when read)
-        p_first = "ee_d" if sc.goal is not None else "xi_d"
-        p_get, p_n = vrs(rp, planner, *(("ee_d",) if sc.goal is not None else ()), "xi_d", "xidot_d", "xiddot_d")
+        p_names = (("ee_d",) if sc.goal is not None else ()) + ("xi_d", "xidot_d", "xiddot_d")
+        p_get, p_n = vrs(rp, planner, *p_names)
         q_get, q_n = vrs(rq, plant, "eta", "nu", "q", "qdot", "eta_true", "nu_true", "q_true",
                          "qdot_true", "ee", "tau_q", *(("nudot", "qddot") if truth else ()))
         c_set, c_n = vrs(rc, ctrl, "xi_d", "xidot_d", "xiddot_d", "eta", "nu", "q", "qdot")
@@ -355,7 +355,7 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
         # first of c_get: what q_set sets)
         q_short = len(names(plant, "eta", "nu", "q", "qdot"))
         c_short = q_sn
-        o_p, o_q, o_ci, o_co = off[p_first][0] * 8, off["eta"][0] * 8, off["xi_d"][0] * 8, off["esc"][0] * 8
+        o_p, o_q, o_ci, o_co = off[p_names[0]][0] * 8, off["eta"][0] * 8, off["xi_d"][0] * 8, off["esc"][0] * 8
         events = sorted(sc.events, key=lambda e: e.t)
         failed = np.zeros(nt, dtype=bool)
         pending: list[tuple[float, int]] = []

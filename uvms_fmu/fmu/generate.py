@@ -244,7 +244,7 @@ def model_vars_c(t: FMUTable) -> str:
         offs = [f"offsetof(ModelData, {v.c_field})" for v in vs]
         L.append(f"const unsigned {arr}[{len(vrs) or 1}] = {{{', '.join(map(str, vrs or [0]))}}};")
         L.append(f"const size_t {arr}_offset[{len(offs) or 1}] = {{{', '.join(offs or ['0'])}}};")
-        L.append(f"const unsigned {arr}_count = {len(vrs)};")
+        L.append(f"const unsigned {arr}_count = N_REAL_{caus.upper()}S;")
     # GetReal / SetReal's fast pass: the offset of every Real (of every Real input), else -1
     for arr, ok in (("fmu_real_get_offset", lambda v: v.type == "Real"),
                     ("fmu_real_set_offset", lambda v: v.type == "Real" and v.causality == "input")):
