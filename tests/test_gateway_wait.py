@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 import uuid
 
@@ -15,14 +16,32 @@ from uvms_fmu.errors import ConfigError
 from gateway_rig import write_config
 
 
-def _with_wait(text: str, wait: str) -> str:
-    return text.replace("[rates]\n", f'[rates]\nwait = "{wait}"\n', 1)
+def _with_rates(text: str, line: str) -> str:
+    """The config text with `line` added to its [rates] table."""
+    return text.replace("[rates]\n", f"[rates]\n{line}\n", 1)
+
+
+@contextlib.contextmanager
+def _configured(tmp_path, fmu, rates_line: str | None = None, cls=Gateway, **kw):
+    """A configured gateway of class `cls` at 200 Hz on its own virtual CAN bus (rates_line added to
+    [rates]), shut down afterwards."""
+    p = write_config(tmp_path, fmu, loop_hz=200)
+    if rates_line is not None:
+        p.write_text(_with_rates(p.read_text(), rates_line))
+    bus = can.Bus(interface="virtual", channel=f"wait_{uuid.uuid4().hex}")
+    gw = cls(load_config(p), bus=bus, **kw)
+    gw.configure()
+    try:
+        yield gw
+    finally:
+        gw.shutdown()
+        bus.shutdown()
 
 
 def test_wait_defaults_to_sleep_and_refuses_unknown_modes(tmp_path, fmu):
     p = write_config(tmp_path, fmu)
     assert load_config(p).rates.wait == "sleep"
-    p.write_text(_with_wait(p.read_text(), "spin"))
+    p.write_text(_with_rates(p.read_text(), 'wait = "spin"'))
     assert load_config(p).rates.wait == "spin"
     p.write_text(p.read_text().replace('wait = "spin"', 'wait = "yield"'))
     with pytest.raises(ConfigError) as ei:
@@ -32,20 +51,12 @@ def test_wait_defaults_to_sleep_and_refuses_unknown_modes(tmp_path, fmu):
 
 @pytest.mark.parametrize("wait", ("sleep", "spin"))
 def test_run_keeps_the_schedule_in_both_modes(tmp_path, fmu, wait):
-    p = write_config(tmp_path, fmu, loop_hz=200)
-    p.write_text(_with_wait(p.read_text(), wait))
-    bus = can.Bus(interface="virtual", channel=f"wait_{uuid.uuid4().hex}")
-    gw = Gateway(load_config(p), bus=bus)
-    gw.configure()
-    try:
+    with _configured(tmp_path, fmu, f'wait = "{wait}"') as gw:
         t0 = time.monotonic()
         gw.run(cycles=40)
         elapsed = time.monotonic() - t0
         # 40 cycles at 200 Hz: the 40th starts 39 periods after the first and ends one period later
         assert gw.stats["cycles"] == 40 and elapsed >= 39 * 0.005
-    finally:
-        gw.shutdown()
-        bus.shutdown()
 
 
 class _Stalling(Gateway):
@@ -64,25 +75,17 @@ class _Stalling(Gateway):
         return out
 
 
-def _stalled_run(tmp_path, fmu, max_catch_up: int | None):
-    p = write_config(tmp_path, fmu, loop_hz=200)
-    if max_catch_up is not None:
-        p.write_text(p.read_text().replace("[rates]\n", f"[rates]\nmax_catch_up = {max_catch_up}\n", 1))
-    bus = can.Bus(interface="virtual", channel=f"wait_{uuid.uuid4().hex}")
-    gw = _Stalling(load_config(p), bus=bus, at=10, stall=0.040)  # 8 periods of 5 ms
-    gw.configure()
-    try:
+def _stalled_run(tmp_path, fmu, max_catch_up: int):
+    with _configured(tmp_path, fmu, f"max_catch_up = {max_catch_up}", _Stalling,
+                     at=10, stall=0.040) as gw:  # 8 periods of 5 ms
         gw.run(cycles=60)
         return gw.stats, gw.starts
-    finally:
-        gw.shutdown()
-        bus.shutdown()
 
 
 def test_max_catch_up_defaults_to_5_and_is_checked(tmp_path, fmu):
     p = write_config(tmp_path, fmu)
     assert load_config(p).rates.max_catch_up == 5
-    p.write_text(p.read_text().replace("[rates]\n", "[rates]\nmax_catch_up = -1\n", 1))
+    p.write_text(_with_rates(p.read_text(), "max_catch_up = -1"))
     with pytest.raises(ConfigError) as ei:
         load_config(p)
     assert "rates.max_catch_up" in str(ei.value) and "-1" in str(ei.value)
@@ -117,16 +120,9 @@ def test_run_freezes_what_exists_out_of_the_garbage_collector(tmp_path, fmu):
     import gc
 
     gc.unfreeze()
-    p = write_config(tmp_path, fmu, loop_hz=200)
-    bus = can.Bus(interface="virtual", channel=f"wait_{uuid.uuid4().hex}")
-    gw = Gateway(load_config(p), bus=bus)
-    gw.configure()
-    try:
+    with _configured(tmp_path, fmu) as gw:
         probe = [gw]  # alive before the loop
         assert gc.get_freeze_count() == 0 and any(o is probe for o in gc.get_objects())
         gw.run(cycles=2)
         assert gc.get_freeze_count() > 1000
         assert not any(o is probe for o in gc.get_objects())  # frozen: no collection scans it
-    finally:
-        gw.shutdown()
-        bus.shutdown()
