@@ -31,8 +31,13 @@ CONTROLLER_TYPES = {"dob": 0, "no_observer": 1, "smc": 2, "smc_bl": 3, "pid": 4}
 SEGMENT_KINDS = {"hold": 0, "quintic": 1, "sine": 2}
 
 CORE_DIR = Path(__file__).resolve().parent.parent / "fmus" / "core"
+#: optimisation of every build of the C core (FMUs, test library, harness). -funroll-loops and
+#: -fno-math-errno leave every result bit for bit as at -O2 (no reassociation; sqrt is correctly
+#: rounded either way, only without the errno branch) and cut the closed-loop step's instructions
+#: by ~5 % (docs/performance.md)
+OPT_FLAGS = ("-O2", "-funroll-loops", "-fno-math-errno")
 #: flags of the rules of the issue (-ffp-contract=off: no FMA contraction, like numpy's own loops)
-CFLAGS = ["-std=c11", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-fvisibility=hidden",
+CFLAGS = ["-std=c11", *OPT_FLAGS, "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-fvisibility=hidden",
           "-fPIC", "-ffp-contract=off"]
 NOT_CORE = ("bench_core.c",)  # sources under fmus/core that are not part of the library
 

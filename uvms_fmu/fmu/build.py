@@ -10,7 +10,7 @@ Layout of an FMU (FMI 2: binaries/linux64, FMI 3: binaries/x86_64-linux):
                         buildDescription.xml (FMI 2 lists the files in <SourceFiles>)
 
 The binary is compiled from that same flat sources/ folder (what ships is what was compiled), with
-gcc -std=c99 -O2 -fPIC -fvisibility=hidden -Wall -Wextra -Wpedantic -Werror, linked -shared
+gcc -std=c99 -O2 -funroll-loops -fno-math-errno -fPIC -fvisibility=hidden -Wall -Wextra -Wpedantic -Werror, linked -shared
 -Wl,-z,defs -lm. The core's objects are compiled once per build and shared by every FMU (they do
 not depend on the model's config.h).
 
@@ -31,6 +31,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..cparams import OPT_FLAGS
 from ..errors import UVMSError
 from . import generate
 from .variables import FMUTable
@@ -46,7 +47,7 @@ COMMON_SOURCES = ("fmu_common.c",)
 COMMON_HEADERS = ("fmu_common.h", "fmu_model.h", "fmu_vars.h")
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", "-Wpedantic",
+CFLAGS = ("-std=c99", *OPT_FLAGS, "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", "-Wpedantic",
           "-Werror")
 LDFLAGS = ("-shared", "-Wl,-z,defs")
 LIBS = ("-lm",)
