@@ -522,6 +522,31 @@ def test_controller_step_matches_numpy(lib, arm, name):
     assert n_cases >= 20
 
 
+def test_controller_angle_error_wrapped_as_numpy_bit_for_bit(lib):
+    """e[3:6] = wrap_angle(xi_d - eta)[3:6] exactly, across and at the edges of (-pi, pi] (the C
+    wrap's shortcut inside the interval and its fmod outside it)."""
+    from uvms_fmu.kinematics import wrap_angle
+
+    params = PRESETS["alpha5"]
+    pi = math.pi
+    diffs = [0.0, -0.0, 1e-300, 0.5, -2.9, pi, -pi, np.nextafter(pi, 0), np.nextafter(-pi, 0),
+             np.nextafter(pi, 4), np.nextafter(-pi, -4), 2 * pi, -2 * pi, 3 * pi, -3 * pi, 7.5, -7.5,
+             1e3, -1e3, 123456.789]
+    cc = CController(lib, params, Gains(), "dob", 0.01)
+    xi = np.concatenate((np.zeros(6), params.arm.home))
+    meas = Measurement(xi[0:6], np.zeros(6), xi[6:], np.zeros(params.n_joints))
+    for k in range(0, len(diffs), 3):
+        d = np.zeros(params.n)
+        d[3:3 + len(diffs[k:k + 3])] = diffs[k:k + 3]
+        ref = Reference(xi + d, np.zeros(params.n), np.zeros(params.n))
+        rc, cout, msg = cc.step(ref, meas, 0.01)
+        assert rc == cp.OK, msg
+        e = cc.outputs(cout)["e"]
+        want = wrap_angle((xi + d) - xi)
+        for i in range(3, 6):
+            assert e[i] == want[i] and math.copysign(1, e[i]) == math.copysign(1, want[i]), (d[i], e[i], want[i])
+
+
 def test_controller_saturated_allocation_case(lib):
     """A demand far beyond the thrusters: several sit at their limits, C and numpy agree."""
     params = PRESETS["alpha5"]
@@ -705,6 +730,25 @@ def test_current_step_matches_numpy(lib):
         Vc, a, b = rng.uniform(0, 0.5), rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5)
         lib.uvms_current_ned(Vc, a, b, cp.dptr(v))
         assert_rel("current_ned", v, current_ned(Vc, a, b), 1e-15)
+
+
+@pytest.mark.parametrize("bad", ["h", "x", "mean", "mu", "q", "noise"])
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_current_step_names_the_argument_that_is_not_finite(lib, bad, value):
+    args = {"x": np.full(3, 0.1), "mean": np.zeros(3), "mu": np.full(3, 0.1), "q": np.full(3, 1e-4),
+            "noise": np.ones(3)}
+    h = 0.01
+    if bad == "h":
+        h = value
+    else:
+        args[bad][1] = value
+    out, msg = np.full(3, 7.0), msgbuf()
+    rc = lib.uvms_gauss_markov_step(3, *(cp.dptr(arr(args[a])) for a in ("x", "mean", "mu", "q")),
+                                    cp.dptr(arr(np.full(3, -1.0))), cp.dptr(arr(np.full(3, 1.0))), h,
+                                    cp.dptr(arr(args["noise"])), cp.dptr(out), msg, len(msg))
+    assert rc == cp.E_NONFINITE, msg.value
+    assert msg.value.decode().startswith(bad), msg.value
+    assert np.all(out == 7.0)  # nothing written
 
 
 # --------------------------------------------------------------------------- planner

@@ -27,13 +27,18 @@ int uvms_gauss_markov_step(int n, const double *x, const double *mean, const dou
 {
     int rc;
     uvms_msg_ok(msg, msg_len);
-    if ((rc = uvms_check_finite("h", &h, 1, msg, msg_len))) return rc;
+    /* one probe over every input (called once per plant step); the checks that name the
+     * argument run only when it is not 0 */
+    if (h * 0.0 + uvms_finite_probe(x, n) + uvms_finite_probe(mean, n) + uvms_finite_probe(mu, n) +
+            uvms_finite_probe(q, n) + uvms_finite_probe(noise, n) != 0.0) {
+        if ((rc = uvms_check_finite("h", &h, 1, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("x", x, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("mean", mean, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("mu", mu, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("q", q, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("noise", noise, n, msg, msg_len))) return rc;
+    }
     if (!(h > 0.0)) return uvms_fail(UVMS_E_PARAM, msg, msg_len, "h = %g: must be > 0", h);
-    if ((rc = uvms_check_finite("x", x, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("mean", mean, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("mu", mu, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("q", q, n, msg, msg_len))) return rc;
-    if ((rc = uvms_check_finite("noise", noise, n, msg, msg_len))) return rc;
     for (int i = 0; i < n; i++) {
         if (isnan(lower[i]) || isnan(upper[i]))
             return uvms_fail(UVMS_E_NONFINITE, msg, msg_len, "bounds[%d]: must not be NaN", i);

@@ -232,7 +232,9 @@ double uvms_wrap_angle(double a)
 {
     /* numpy's float remainder: fmod, then shifted into the divisor's sign */
     const double two_pi = 2.0 * UVMS_PI;
-    double r = fmod(a + UVMS_PI, two_pi);
+    const double x = a + UVMS_PI;
+    if (x > 0.0 && x < two_pi) return x - UVMS_PI; /* fmod(x, 2 pi) = x: the same result, no call */
+    double r = fmod(x, two_pi);
     if (r != 0.0) {
         if (r < 0.0) r += two_pi;
     } else {
