@@ -1,8 +1,6 @@
 """The paper's law and observer on a perfect model (the plant IS the controller's model):
 observer convergence, the Lyapunov argument of control-law.md, and the common interface."""
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp

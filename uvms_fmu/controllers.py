@@ -14,8 +14,7 @@ Angles in the error (phi, theta, psi) are wrapped to (-pi, pi].
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

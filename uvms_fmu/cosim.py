@@ -361,7 +361,7 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
         pending: list[tuple[float, int]] = []
         thr_names = [t.name for t in params.vehicle.thrusters]
         v2 = fmi == 2
-        pg, ps, pstep, pc = rp._get, rp._set, rp._step, rp.c
+        pg, pstep, pc = rp._get, rp._step, rp.c
         cg, cs, cstep, cc = rc._get, rc._set, rc._step, rc.c
         qg, qs, qstep, qc = rq._get, rq._set, rq._step, rq.c
         if not v2:

@@ -9,9 +9,6 @@ and xiddot the plant's true task acceleration (see uvms_fmu.nominal.lumped_distu
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
-
 import numpy as np
 
 from . import planner as pl
@@ -80,7 +77,7 @@ def run(sc: Scenario, controller: str, gains: Gains | None = None, duration: flo
     T = sc.duration if duration is None else duration
     n_steps = int(round(T / sc.dt))
     n_sub = int(round(sc.dt / sc.dt_plant))
-    m, n, nt = params.n_joints, params.n, model.B.shape[1]
+    m, nt = params.n_joints, model.B.shape[1]
     failed = np.zeros(nt, dtype=bool)
     events = sorted(sc.events, key=lambda e: e.t)
     pending_detect: list[tuple[float, int]] = []

@@ -459,7 +459,7 @@ def controller_table(params: UVMSParams, gains: Gains | None = None, h: float = 
 def plant_table(params: UVMSParams, dt_internal: float = 0.001, eta0=None, q0=None) -> FMUTable:
     """The plant FMU: coupled vehicle + arm truth dynamics, currents, sensors (fmus/UVMSPlant/)."""
     _check_bounds(params)
-    n, m, nt = params.n, params.n_joints, params.vehicle.n_thrusters
+    m, nt = params.n_joints, params.vehicle.n_thrusters
     ax = axis_names(params)
     thr = [t.name for t in params.vehicle.thrusters]
     joints = ax[6:]
