@@ -38,8 +38,9 @@ What differs from the numpy reference, by design:
   state and its acceleration outputs (nudot, qddot), corrected for the joint torque of the step
   (the plant's outputs after doStep(t - dt, dt) are the dynamics with the torque of t - dt held;
   the reference's d_true uses the torque of t: + M(q)^-1 [0; tau_q(t) - tau_q(t - dt)]), with the
-  controller's nominal model (numpy NominalModel). truth=False skips it (d_true NaN): the loop
-  itself never calls numpy.
+  controller's nominal model (uvms_fmu.truth: the C core's, cached as a shared library, or numpy's
+  NominalModel without a compiler; the two agree to ~1e-12). truth=False skips it (d_true NaN):
+  the loop itself never calls numpy.
 """
 
 from __future__ import annotations
@@ -290,10 +291,8 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
         raise UVMSError(f"master: expected one of {list(MASTERS)}, got {master!r}")
     from fmpy import read_model_description
 
-    from .controllers import Allocator
     from .fmu.slave import Slave
-    from .kinematics import J_k, J_k_dot, wrap_angle
-    from .nominal import NominalModel, lumped_disturbance
+    from .kinematics import J_k, wrap_angle
     from .plant import PlantModel
     from .results import RunResult
     from .simulate import _jsonable, build_params
@@ -458,24 +457,17 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
     for i, tf in fail_t.items():
         esc[t_arr >= tf - 1e-12, i] = 0.0
     d_true = np.full((n_log, n), np.nan)
+    d_backend = None
     if truth:
+        from . import truth as tr
+
         models = [(-math.inf, PlantModel(params))]  # the plant's model from each payload event on
         for ev in sorted((e for e in sc.events if e.kind == "payload"), key=lambda e: e.t):
             models.append((ev.t, models[-1][1].with_payload(ev.mass)))
-        nominal = NominalModel(nominal_params)
-        B_nom = Allocator(nominal_params.vehicle).B
-        effort = models[0][1].effort
-        zd = np.hstack((col("nudot"), col("qddot")))
-        tq, tq_prev, thrust = col("tau_q"), col("tau_q_prev"), col("thrust")
-        for i in range(n_log):
-            dtau = np.concatenate((np.zeros(6), np.clip(tq[i], -effort, effort)
-                                   - np.clip(tq_prev[i], -effort, effort)))
-            model = next(mo for t_ev, mo in reversed(models) if t_ev <= t_arr[i] - dt + 1e-12)
-            zetadot = zd[i] + (np.linalg.solve(model.mass_matrix(xi[i, 6:]), dtau) if dtau.any() else 0.0)
-            xiddot = J_k(xi[i, 0:6], m) @ zetadot + J_k_dot(xi[i, 0:6], zeta[i], m) @ zeta[i]
-            task = nominal.task(xi[i], xidot[i])
-            tau_b = np.concatenate((B_nom @ thrust[i], tq[i]))
-            d_true[i] = lumped_disturbance(task, xiddot, task.J_inv.T @ tau_b)
+        d_backend = tr.available()
+        d_true = tr.lumped_disturbance_series(nominal_params, models, t_arr, dt, xi, xidot, zeta,
+                                              np.hstack((col("nudot"), col("qddot"))), col("tau_q"),
+                                              col("tau_q_prev"), col("thrust"), backend=d_backend)
     ee_d = col("ee_d").copy() if sc.goal is not None else np.full((n_log, 3), np.nan)
     t_end = time.perf_counter()
     meta = {"seed": sc.seed, "source": sc.source,
@@ -484,7 +476,8 @@ def run(sc: Scenario, controller: str, gains=None, duration: float | None = None
             "fmus": {k: str(v) for k, v in paths.items()},
             "master": f"{used}: FMI calls from {'C' if used == 'native' else 'Python (ctypes)'} on fmpy's "
                       "instances, Gauss-Seidel: planner + plant outputs -> controller -> plant",
-            "d_true": "from the plant FMU's nudot/qddot (numpy NominalModel)" if truth else "not computed (nan)",
+            "d_true": (f"from the plant FMU's nudot/qddot ({'C core' if d_backend == 'c' else 'numpy'} "
+                       "NominalModel)") if truth else "not computed (nan)",
             "failed_thrusters": [thr_names[i] for i in np.flatnonzero(failed_at_end)],
             "timing": {"setup_s": t_loop - t_setup, "loop_s": t_post - t_loop, "post_s": t_end - t_post,
                        "steps": n_steps}}
