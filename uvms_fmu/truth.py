@@ -18,25 +18,18 @@ from __future__ import annotations
 
 import ctypes as C
 import hashlib
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from . import cparams as cp
+from .native import NativeUnavailable, cached_build
 
 BACKENDS = ("c", "numpy")
 _LIB: dict[str, C.CDLL] = {}
 
-
-class CoreUnavailable(RuntimeError):
-    """The C core cannot be built or loaded here (the message says why)."""
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("UVMS_NATIVE_CACHE", Path.home() / ".cache" / "uvms" / "native"))
+#: the C core cannot be built or loaded here (the message says why)
+CoreUnavailable = NativeUnavailable
 
 
 def core_library(cc: str = "gcc") -> C.CDLL:
@@ -49,17 +42,14 @@ def core_library(cc: str = "gcc") -> C.CDLL:
     key = h.hexdigest()[:16]
     if key in _LIB:
         return _LIB[key]
-    path = cache_dir() / f"uvms_core_{key}.so"
-    if not path.exists():
-        if shutil.which(cc) is None:
-            raise CoreUnavailable(f"no C compiler {cc!r} on PATH to build the C core")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-            try:
-                built = cp.build_test_library(tmp, cc=cc)
-            except RuntimeError as exc:
-                raise CoreUnavailable(str(exc)[-2000:]) from exc
-            os.replace(built, path)  # atomic: concurrent builders each install a whole library
+
+    def build(tmp: Path, out: Path) -> Path:
+        try:
+            return cp.build_test_library(tmp, cc=cc)
+        except RuntimeError as exc:
+            raise CoreUnavailable(str(exc)[-2000:]) from exc
+
+    path = cached_build("uvms_core", key, cc, "the C core", build)
     try:
         lib = cp.load_library(path)
     except OSError as exc:
