@@ -58,7 +58,7 @@ def test_simulate_fmu_runs(fmus, model, version):
 
 @pytest.mark.parametrize("model,version", [(m, v) for m in ("UVMSController", "UVMSPlant") for v in (2, 3)])
 def test_every_real_input_is_checked_finite_at_each_step(fmus, model, version):
-    """doStep checks the Real inputs by runs of adjacent values with one sum (fmu_common.c
+    """doStep checks the Real inputs with one sum over the generated offsets (fmu_common.c
     check_finite): a NaN or an infinity in any one of them, first, last or in between, is an error
     that names it; finite values whose sum overflows are not."""
     import math

@@ -106,19 +106,6 @@ FmuStatus fmu_set_debug_logging(FmuInstance *inst, int on, size_t n, const char 
 }
 
 /* ------------------------------------------------------------------------------ instance */
-/* the n offsets (in table order) as runs of adjacent doubles: how many runs */
-static unsigned make_runs(const size_t *off, unsigned n, FmuRun *runs)
-{
-    unsigned k = 0;
-    for (unsigned i = 0; i < n; i++) {
-        if (k > 0 && off[i] == runs[k - 1].offset + runs[k - 1].count * sizeof(double))
-            runs[k - 1].count++;
-        else
-            runs[k++] = (FmuRun){off[i], 1};
-    }
-    return k;
-}
-
 FmuInstance *fmu_instantiate(const char *name, const char *token, int fmi_version, int logging_on,
                              FmuLogger logger, const void *cb_data, void (*cb_fn)(void), void *env)
 {
@@ -144,8 +131,14 @@ FmuInstance *fmu_instantiate(const char *name, const char *token, int fmi_versio
         return NULL;
     }
     fmu_start_values(&inst->s.d);
-    inst->n_runs_in = make_runs(fmu_real_inputs_offset, fmu_real_inputs_count, inst->runs_in);
-    inst->n_runs_out = make_runs(fmu_real_outputs_offset, fmu_real_outputs_count, inst->runs_out);
+    for (unsigned vr = 0; vr < N_VARIABLES; vr++) {
+        int o = fmu_real_get_offset[vr];
+        if (o < 0) o = -1; /* not a Real */
+#ifdef MODEL_LAZY_OUTPUTS
+        else if (MODEL_LAZY_VR(vr)) o = -2 - o; /* a lazy output */
+#endif
+        inst->get_off[vr] = o;
+    }
     inst->s.state = FMU_ST_INSTANTIATED;
     fmu_log(inst, FMU_OK, FMU_LOG_EVENTS, "Instantiate: %s %s (FMI %d)", MODEL_IDENTIFIER_STRING,
             INSTANTIATION_TOKEN, fmi_version);
@@ -212,13 +205,20 @@ static FmuStatus check_parameters(FmuInstance *inst)
     return FMU_OK;
 }
 
-/* 0 if every double of the runs is finite, else NaN (uvms_finite_probe of each run, summed) */
-static double runs_probe(const char *base, const FmuRun *runs, unsigned n_runs)
+/* 0 if every double at the n offsets is finite, else NaN: one add per value in two sums, as
+ * uvms_finite_probe (one flat pass over the generated offsets: the Real inputs and outputs are many
+ * short runs, e.g. q[0..m) of q[UVMS_MAX_JOINTS], where a probe per run costs more in loop set-up
+ * than in adds) */
+static double offsets_probe(const char *base, const size_t *off, unsigned n)
 {
-    double s = 0.0;
-    for (unsigned r = 0; r < n_runs; r++)
-        s += uvms_finite_probe((const double *)(base + runs[r].offset), (int)runs[r].count);
-    return s;
+    double s0 = 0.0, s1 = 0.0;
+    unsigned i = 0;
+    for (; i + 1 < n; i += 2) {
+        s0 += *(const double *)(base + off[i]);
+        s1 += *(const double *)(base + off[i + 1]);
+    }
+    if (i < n) s0 += *(const double *)(base + off[i]);
+    return (s0 + s1) * 0.0;
 }
 
 /* every Real input (or output) finite. The message's context is `where`, or "DoStep at t = <t>"
@@ -230,8 +230,7 @@ static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const c
     const size_t *off = causality == FMU_INPUT ? fmu_real_inputs_offset : fmu_real_outputs_offset;
     unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
     const char *base = (const char *)&inst->s.d;
-    if (causality == FMU_INPUT ? runs_probe(base, inst->runs_in, inst->n_runs_in) == 0.0
-                               : runs_probe(base, inst->runs_out, inst->n_runs_out) == 0.0)
+    if (offsets_probe(base, off, causality == FMU_INPUT ? N_REAL_INPUTS : N_REAL_OUTPUTS) == 0.0)
         return FMU_OK;
     for (unsigned i = 0; i < n; i++) {
         double x = *(const double *)(base + off[i]);
@@ -381,23 +380,28 @@ FmuStatus fmu_get_real(FmuInstance *inst, unsigned vr, double *value)
  * machine already excludes), computing a stale lazy output's group when it comes; at the first
  * value reference that is not, the rest goes through fmu_get_real / fmu_set_real, which check and
  * name the variable. The result is the element-wise loop's, in ~8 instructions per value instead
- * of ~40. */
+ * of ~40 (a get: one range check and one test of inst->get_off per value). */
 FmuStatus fmu_get_reals(FmuInstance *inst, const unsigned *vr, size_t n, double *value)
 {
     const char *base = (const char *)&inst->s.d;
+    const int *tab = inst->get_off;
     FmuStatus worst = FMU_OK;
     size_t i = 0;
     for (; i < n; i++) {
         unsigned r = vr[i];
         int o;
-        if (r >= N_VARIABLES || (o = fmu_real_get_offset[r]) < 0) break;
+        if (r >= N_VARIABLES) break;
+        if ((o = tab[r]) < 0) {
+            if (o == -1) break; /* not a Real */
+            o = -2 - o;         /* a lazy output */
 #ifdef MODEL_LAZY_OUTPUTS
-        if (MODEL_LAZY_VR(r) && model_output_stale(&inst->s.core, r)) {
-            FmuStatus st = refresh(inst, r);
-            if (st >= FMU_ERROR) return st;
-            worst = fmu_worst(worst, st);
-        }
+            if (model_output_stale(&inst->s.core, r)) {
+                FmuStatus st = refresh(inst, r);
+                if (st >= FMU_ERROR) return st;
+                worst = fmu_worst(worst, st);
+            }
 #endif
+        }
         value[i] = *(const double *)(base + o);
     }
     for (; i < n; i++) {

@@ -51,12 +51,6 @@ typedef struct {
     ModelCore core;
 } FmuSnapshot;
 
-/* a run of adjacent doubles in ModelData */
-typedef struct {
-    size_t offset;  /* of the first */
-    unsigned count; /* doubles */
-} FmuRun;
-
 typedef struct FmuInstance {
     char *name;
     int fmi_version; /* 2 or 3: for the state names in messages */
@@ -68,10 +62,9 @@ typedef struct FmuInstance {
     double start_time, stop_time;
     int stop_defined;
     FmuSnapshot s;
-    /* the Real inputs / outputs as runs of adjacent doubles (built at instantiation from the
-     * generated offsets), for the finiteness checks of every doStep */
-    FmuRun runs_in[N_REAL_INPUTS + 1], runs_out[N_REAL_OUTPUTS + 1];
-    unsigned n_runs_in, n_runs_out;
+    /* GetReal's fast-pass table: fmu_real_get_offset, with a lazy output's entry (MODEL_LAZY_VR)
+     * stored as -2 - offset, so that one test per value finds both "not a Real" (-1) and "lazy" */
+    int get_off[N_VARIABLES];
     char msg[1024]; /* scratch for model messages */
 } FmuInstance;
 

@@ -6,9 +6,9 @@
  *   config.h      MODEL_IDENTIFIER, INSTANTIATION_TOKEN, VR_* macros, the plain ModelData struct
  *                 (every variable, no pointers: saving a state is a copy)
  *   model_vars.c  fmu_vars[] (name, type, causality, variability, rule and offset of every value
- *                 reference; vr == index), the Real input / output index and offset lists (from
- *                 which each instance builds its runs of adjacent doubles), the fast-pass offset
- *                 tables and fmu_start_values()
+ *                 reference; vr == index), the Real input / output index and offset lists (over
+ *                 which doStep's finiteness probes go), the fast-pass offset tables and
+ *                 fmu_start_values()
  * Generated files are build products, never edited or committed.
  */
 #ifndef FMU_VARS_H
