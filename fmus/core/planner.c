@@ -118,27 +118,31 @@ int uvms_planner_traj_reference(const uvms_traj_planner *tp, double t, double *x
     int rc;
     uvms_msg_ok(msg, msg_len);
     if ((rc = uvms_check_finite("t", &t, 1, msg, msg_len))) return rc;
+    /* one pass over the segments instead of one per axis: each axis still sees its own segments
+     * in the same order (the quintics by start time, the sines as given), so every value is the
+     * one of the per-axis loops */
     for (int i = 0; i < tp->n; i++) {
-        double x = tp->xi0[i], xd = 0.0, xdd = 0.0;
-        for (int a = 0; a < tp->n_seg; a++) { /* the last quintic that has started decides */
-            int k = tp->order[a];
-            const uvms_segment *s = &tp->seg[k];
-            if (s->axis == i && s->kind == UVMS_SEG_QUINTIC && t >= s->t0)
-                quintic(t, s->t0, s->T, tp->start[k], s->target, &x, &xd, &xdd);
+        xi_d[i] = tp->xi0[i];
+        xidot_d[i] = 0.0;
+        xiddot_d[i] = 0.0;
+    }
+    for (int a = 0; a < tp->n_seg; a++) { /* the last quintic that has started decides */
+        int k = tp->order[a];
+        const uvms_segment *s = &tp->seg[k];
+        const int i = s->axis;
+        if (i >= 0 && i < tp->n && s->kind == UVMS_SEG_QUINTIC && t >= s->t0)
+            quintic(t, s->t0, s->T, tp->start[k], s->target, &xi_d[i], &xidot_d[i], &xiddot_d[i]);
+    }
+    for (int k = 0; k < tp->n_seg; k++) { /* sines add, in the order given */
+        const uvms_segment *s = &tp->seg[k];
+        const int i = s->axis;
+        if (i >= 0 && i < tp->n && s->kind == UVMS_SEG_SINE && s->t0 <= t && t <= s->t0 + s->T) {
+            double arg = s->omega * (t - s->t0) + s->phase;
+            double sn = sin(arg), cs = cos(arg);
+            xi_d[i] = xi_d[i] + (0.0 + s->amplitude * sn);
+            xidot_d[i] = xidot_d[i] + s->amplitude * s->omega * cs;
+            xiddot_d[i] = xiddot_d[i] + -s->amplitude * s->omega * s->omega * sn;
         }
-        for (int k = 0; k < tp->n_seg; k++) { /* sines add, in the order given */
-            const uvms_segment *s = &tp->seg[k];
-            if (s->axis == i && s->kind == UVMS_SEG_SINE && s->t0 <= t && t <= s->t0 + s->T) {
-                double arg = s->omega * (t - s->t0) + s->phase;
-                double sn = sin(arg), cs = cos(arg);
-                x = x + (0.0 + s->amplitude * sn);
-                xd = xd + s->amplitude * s->omega * cs;
-                xdd = xdd + -s->amplitude * s->omega * s->omega * sn;
-            }
-        }
-        xi_d[i] = x;
-        xidot_d[i] = xd;
-        xiddot_d[i] = xdd;
     }
     return UVMS_OK;
 }
