@@ -174,17 +174,29 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
     if (finite_probe(task.f, n) != 0.0 && (rc = uvms_check_finite("task model (M, f)", task.f, n, msg, msg_len)))
         return rc;
 
-    uvms_ctrl_state st = *s;
-    if (!st.started) { /* Controller._first */
+    /* what the step evolves, in locals committed to *s at the end (on an error *s is left
+     * unchanged, without copying the whole state in and out): int_e, rho, sigma, and on the first
+     * step K and the PID gains (Controller._first) */
+    const int first = !s->started;
+    double int_e[UVMS_MAX_N], rho[UVMS_MAX_N], sigma[UVMS_MAX_N];
+    double K1[UVMS_MAX_N], Kp1[UVMS_MAX_N], Ki1[UVMS_MAX_N], Kd1[UVMS_MAX_N];
+    const double *K = s->K, *pid_Kp = s->pid_Kp, *pid_Ki = s->pid_Ki, *pid_Kd = s->pid_Kd;
+    memcpy(int_e, s->int_e, sizeof int_e);
+    memcpy(rho, s->rho, sizeof rho);
+    memcpy(sigma, s->sigma, sizeof sigma);
+    if (first) {
         for (int i = 0; i < n; i++) {
             double Md = (i < 6) ? task.Mv[i][i] : task.Mq[i - 6][i - 6], wn = g->pid_wn[i];
-            st.K[i] = g->K_bw[i] * Md;
-            st.rho[i] = -st.K[i] * xidot[i];
-            st.pid_Kp[i] = 3.0 * (wn * wn) * Md;
-            st.pid_Ki[i] = pow(wn, 3.0) * Md;
-            st.pid_Kd[i] = 3.0 * wn * Md;
+            K1[i] = g->K_bw[i] * Md;
+            rho[i] = -K1[i] * xidot[i];
+            Kp1[i] = 3.0 * (wn * wn) * Md;
+            Ki1[i] = pow(wn, 3.0) * Md;
+            Kd1[i] = 3.0 * wn * Md;
         }
-        st.started = 1;
+        K = K1;
+        pid_Kp = Kp1;
+        pid_Ki = Ki1;
+        pid_Kd = Kd1;
     }
     double e[UVMS_MAX_N], edot[UVMS_MAX_N], tau[UVMS_MAX_N], U[UVMS_MAX_N], d_hat[UVMS_MAX_N];
     double v[UVMS_MAX_N] = {0.0}, Mv_[UVMS_MAX_N]; /* (v: quiets maybe-uninitialized) */
@@ -199,10 +211,10 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
     case UVMS_CTRL_DOB:
     case UVMS_CTRL_NO_OBSERVER: /* dob_law */
         for (int i = 0; i < n; i++) {
-            if (observer) d_hat[i] = st.rho[i] + st.K[i] * xidot[i];
-            U[i] = edot[i] + g->C1[i] * e[i] + g->C2[i] * st.int_e[i];
+            if (observer) d_hat[i] = rho[i] + K[i] * xidot[i];
+            U[i] = edot[i] + g->C1[i] * e[i] + g->C2[i] * int_e[i];
             v[i] = in->xiddot_d[i] + g->C1[i] * edot[i] + g->C2[i] * e[i] + g->Kp[i] * U[i] +
-                   st.sigma[i] * sat(U[i], g->phi[i]);
+                   sigma[i] * sat(U[i], g->phi[i]);
         }
         task_M_vec(&task, m, v, Mv_); /* task.M @ v */
         for (int i = 0; i < n; i++) tau[i] = Mv_[i] + task.f[i] - d_hat[i];
@@ -219,7 +231,7 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
         break;
     default: /* UVMS_CTRL_PID: pid_law */
         for (int i = 0; i < n; i++) {
-            tau[i] = st.pid_Kp[i] * e[i] + st.pid_Ki[i] * st.int_e[i] + st.pid_Kd[i] * edot[i] + task.G[i];
+            tau[i] = pid_Kp[i] * e[i] + pid_Ki[i] * int_e[i] + pid_Kd[i] * edot[i] + task.G[i];
             U[i] = edot[i] + e[i];
         }
         break;
@@ -232,7 +244,7 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
         double eff = p->joint[j].effort;
         tau_ba[6 + j] = uvms_clip(tau_b[6 + j], -eff, eff);
     }
-    uvms_allocate_f(UVMS_CT(c->B), nt, tau_b, c->f_min, c->f_max, st.enabled, c->weights,
+    uvms_allocate_f(UVMS_CT(c->B), nt, tau_b, c->f_min, c->f_max, s->enabled, c->weights,
                     c->alloc_ok ? UVMS_C6(c->alloc_Li) : NULL, thrust);
     uvms_commands_from_forces(p, nt, thrust, esc); /* thr.command_from_force(vehicle, f) */
     for (int r6 = 0; r6 < 6; r6++) tau_ba[r6] = uvms_dotn(c->B[r6], thrust, nt); /* alloc.B @ thrust */
@@ -256,30 +268,30 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
     int dob_family = (c->type == UVMS_CTRL_DOB || c->type == UVMS_CTRL_NO_OBSERVER);
     for (long k = 0; k < n_sub; k++) {
         for (int i = 0; i < n; i++)
-            st.int_e[i] = uvms_clip(st.int_e[i] + c->h * e[i], -g->int_limit[i], g->int_limit[i]);
+            int_e[i] = uvms_clip(int_e[i] + c->h * e[i], -g->int_limit[i], g->int_limit[i]);
         if (observer) { /* rho += h dob_rho_rate(task, tau_applied, d_hat, U, K, obs_cross) */
             double x1[UVMS_MAX_N], x2[UVMS_MAX_N];
             for (int i = 0; i < n; i++) {
-                double dh = st.rho[i] + st.K[i] * xidot[i];
+                double dh = rho[i] + K[i] * xidot[i];
                 x1[i] = tau_app[i] + dh - task.f[i];
                 x2[i] = U[i];
             }
             solve_M(use_lu, &cv, Lv, Lq, piv, m, x1, x2);
             for (int i = 0; i < n; i++)
-                st.rho[i] = st.rho[i] + c->h * (-st.K[i] * x1[i] - g->obs_cross * x2[i]);
+                rho[i] = rho[i] + c->h * (-K[i] * x1[i] - g->obs_cross * x2[i]);
         }
         if (dob_family && g->adaptive) {
             for (int i = 0; i < n; i++) {
-                double rate = g->gamma[i] * fabs(U[i]) - g->lam[i] * (st.sigma[i] - g->sigma[i]);
-                st.sigma[i] = uvms_clip(st.sigma[i] + c->h * rate, g->sigma_min[i], g->sigma_max[i]);
+                double rate = g->gamma[i] * fabs(U[i]) - g->lam[i] * (sigma[i] - g->sigma[i]);
+                sigma[i] = uvms_clip(sigma[i] + c->h * rate, g->sigma_min[i], g->sigma_max[i]);
             }
         }
     }
     /* outputs */
-    if (finite_probe(tau, n) + finite_probe(thrust, nt) + finite_probe(st.rho, n) != 0.0) {
+    if (finite_probe(tau, n) + finite_probe(thrust, nt) + finite_probe(rho, n) != 0.0) {
         if ((rc = uvms_check_finite("controller output tau", tau, n, msg, msg_len))) return rc;
         if ((rc = uvms_check_finite("controller output thrust", thrust, nt, msg, msg_len))) return rc;
-        if ((rc = uvms_check_finite("controller state rho", st.rho, n, msg, msg_len))) return rc;
+        if ((rc = uvms_check_finite("controller state rho", rho, n, msg, msg_len))) return rc;
     }
     memset(out, 0, sizeof *out);
     for (int i = 0; i < n; i++) {
@@ -294,6 +306,15 @@ int uvms_ctrl_step(const uvms_ctrl *c, uvms_ctrl_state *s, const uvms_ctrl_input
         out->esc[i] = esc[i];
     }
     for (int j = 0; j < m; j++) out->tau_q[j] = tau_ba[6 + j];
-    *s = st;
+    memcpy(s->int_e, int_e, sizeof int_e);
+    memcpy(s->rho, rho, sizeof rho);
+    memcpy(s->sigma, sigma, sizeof sigma);
+    if (first) {
+        memcpy(s->K, K1, (size_t)n * sizeof(double));
+        memcpy(s->pid_Kp, Kp1, (size_t)n * sizeof(double));
+        memcpy(s->pid_Ki, Ki1, (size_t)n * sizeof(double));
+        memcpy(s->pid_Kd, Kd1, (size_t)n * sizeof(double));
+        s->started = 1;
+    }
     return UVMS_OK;
 }
