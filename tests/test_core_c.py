@@ -43,8 +43,17 @@ def with_general_link_inertias(params, seed: int = 5):
     return replace(params, arm=replace(params.arm, joints=type(params.arm.joints)(joints)))
 
 
+def with_first_joints(params, k: int):
+    """params with the arm cut to its first k joints (an odd k: the plant evaluates links in pairs,
+    plant.c link_wrench2, and the last one of an odd chain alone)."""
+    arm = params.arm
+    return replace(params, arm=replace(arm, joints=type(arm.joints)(arm.joints[:k]), home=arm.home[:k],
+                                       wrist_twist=min(arm.wrist_twist, k - 1)))
+
+
 PRESETS = {"alpha5": load_uvms(), "bravo7_like": load_uvms(arm="bravo7_like"),
-           "alpha5_general_inertia": with_general_link_inertias(load_uvms())}
+           "alpha5_general_inertia": with_general_link_inertias(load_uvms()),
+           "alpha5_three_joints": with_first_joints(load_uvms(), 3)}
 N_STATES = 20
 REL = 1e-9
 ABS_RB = 1e-12

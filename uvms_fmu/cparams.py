@@ -92,6 +92,12 @@ class uvms_plant_switches(C.Structure):
     _fields_ = [("damping", _I), ("hydrostatics", _I), ("added_mass", _I)]
 
 
+class uvms_link_pair(C.Structure):
+    _fields_ = [("m", _a(_D, 2)), ("h", _a(_D, 3, 2)), ("u1", _a(_D, 3, 2)), ("b1", _a(_D, 2)),
+                ("u2", _a(_D, 3, 2)), ("b2", _a(_D, 2)), ("ra", _a(_D, 2)), ("kf", _a(_D, 2)),
+                ("rh", _a(_D, 3, 2)), ("mid", _a(_D, 3, 2)), ("u", _a(_D, 3, 2)), ("kd", _a(_D, 2))]
+
+
 class uvms_plant_consts(C.Structure):
     _fields_ = [("Fd", _a(_D, MAX_JOINTS, 3, 3)), ("pd", _a(_D, MAX_JOINTS, 3)),
                 ("lm", _a(_D, MAX_JOINTS + 1)),
@@ -100,7 +106,8 @@ class uvms_plant_consts(C.Structure):
                 ("kd", _a(_D, MAX_JOINTS + 1)), ("kf", _a(_D, MAX_JOINTS + 1)),
                 ("rh", _a(_D, MAX_JOINTS + 1, 3)), ("slope", _a(_D, MAX_CURVE)),
                 ("ra", _a(_D, MAX_JOINTS + 1)), ("rb", _a(_D, MAX_JOINTS + 1, 2)),
-                ("ru", _a(_D, MAX_JOINTS + 1, 2, 3)), ("rn", _a(_I, MAX_JOINTS + 1))]
+                ("ru", _a(_D, MAX_JOINTS + 1, 2, 3)), ("lp", _a(uvms_link_pair, MAX_JOINTS // 2)),
+                ("rn", _a(_I, MAX_JOINTS + 1)), ("rn2", _a(_I, MAX_JOINTS // 2))]
 
 
 class uvms_plant_model(C.Structure):
@@ -110,7 +117,8 @@ class uvms_plant_model(C.Structure):
 
 class uvms_plant_state(C.Structure):
     _fields_ = [("eta", _a(_D, 6)), ("q", _a(_D, MAX_JOINTS)), ("nu", _a(_D, 6)),
-                ("qd", _a(_D, MAX_JOINTS)), ("c_act", _a(_D, MAX_THRUSTERS))]
+                ("qd", _a(_D, MAX_JOINTS)), ("c_act", _a(_D, MAX_THRUSTERS)),
+                ("seg", _a(_I, MAX_THRUSTERS))]
 
 
 class uvms_task(C.Structure):

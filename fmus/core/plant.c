@@ -8,7 +8,8 @@
  * "one evaluation" below) over constants prepared at init (uvms_plant_consts) that gives the bias h;
  * M(q) zetadot = tau - h is solved by the articulated-body recursion in the same frame, without
  * forming M (aba_solve, at "the plant's solve"; M and its Cholesky factor only as the fallback), the
- * thrust curve is looked up from the previous RK4 stage's segment, and the RK4 stages' sines and
+ * thrust curve is looked up from the previous RK4 stage's (or step's) segment, the links' wrenches
+ * are taken two links at a time (link_wrench2), and the RK4 stages' sines and
  * cosines come from the first stage's by the angle sum (angles_near). The end-effector position
  * (uvms_plant_ee_position_ned) goes through the same joint frames. All equal to
  * plant.py up to rounding (tests/test_core_c.py). The nominal model (nominal.c) uses the same
@@ -149,6 +150,29 @@ void uvms_plant_consts_build(const uvms_params *p, const uvms_chain *ch, uvms_pl
         uvms_mat3_tvec(P[b], rh, k->rh[b]);
     }
     uvms_curve_slopes(p, k->slope);
+    memset(k->lp, 0, sizeof k->lp);
+    memset(k->rn2, 0, sizeof k->rn2);
+    for (int j = 0; 2 * j + 2 <= m; j++) { /* the pairs of links, side by side */
+        uvms_link_pair *lp = &k->lp[j];
+        for (int l = 0; l < 2; l++) {
+            const int b = 2 * j + 1 + l;
+            lp->m[l] = k->lm[b];
+            lp->b1[l] = k->rb[b][0];
+            lp->b2[l] = k->rb[b][1];
+            lp->ra[l] = k->ra[b];
+            lp->kf[l] = k->kf[b];
+            lp->kd[l] = k->kd[b];
+            for (int c = 0; c < 3; c++) {
+                lp->h[c][l] = k->lh[b][c];
+                lp->u1[c][l] = k->ru[b][0][c];
+                lp->u2[c][l] = k->ru[b][1][c];
+                lp->rh[c][l] = k->rh[b][c];
+                lp->mid[c][l] = k->mid[b][c];
+                lp->u[c][l] = k->u[b][c];
+            }
+            if (k->rn[b] > k->rn2[j]) k->rn2[j] = k->rn[b];
+        }
+    }
 }
 
 /* ------------------------------------------------------------------ one evaluation
@@ -175,6 +199,7 @@ typedef struct {
 } vrbi;
 
 #define UVMS_C2(x) ((const double (*)[2])(x)) /* as UVMS_C3: pairs {A[j], V[j]} */
+#define UVMS_CC(x) ((const double (*)[3][2])(x)) /* as UVMS_C2: 3 x 3 pairs */
 
 /* y = I x = [m x_l - h x x_a; h x x_l + Ib x_a] (the 6 x 6 product without its structural zeros) */
 static inline void vrbi_vec(const vrbi *I, const double x[6], double y[6])
@@ -223,20 +248,6 @@ static inline void add6(double a[6], const double b[6]) /* a += b */
     a[3] = a[3] + b[3];
     a[4] = a[4] + b[4];
     a[5] = a[5] + b[5];
-}
-
-/* R = G Rz(q) for c = cos q, s = sin q: R's columns [c G_0 + s G_1, c G_1 - s G_0, G_2] */
-static inline void turn_z(const double (*G)[3], double c, double s, double (*R)[3])
-{
-    double r00 = G[0][0] * c + G[0][1] * s, r01 = G[0][1] * c - G[0][0] * s;
-    double r10 = G[1][0] * c + G[1][1] * s, r11 = G[1][1] * c - G[1][0] * s;
-    double r20 = G[2][0] * c + G[2][1] * s, r21 = G[2][1] * c - G[2][0] * s;
-    R[0][2] = G[0][2];
-    R[1][2] = G[1][2];
-    R[2][2] = G[2][2];
-    R[0][0] = r00; R[0][1] = r01;
-    R[1][0] = r10; R[1][1] = r11;
-    R[2][0] = r20; R[2][1] = r21;
 }
 
 /* Link b's inertia I_b at the vehicle origin (into *o, as above) and its wrench
@@ -354,6 +365,139 @@ static inline void link_wrench(const uvms_plant_consts *restrict k, int b, const
     f[0] = f0; f[1] = f1; f[2] = f2; f[3] = f3; f[4] = f4; f[5] = f5;
 }
 
+/* link_wrench for the two links b = 2j + 1, 2j + 2 (k = their constants side by side,
+ * uvms_link_pair) at once: every quantity x of link_wrench as x[l], l = 0, 1 the two links, with the
+ * same operations on both (the compiler can take each pair as one two-wide operation), each value
+ * the one of link_wrench (the second axis term, when only one of the two has it, adds the other's
+ * rb = 0 products: exact zeros). R[r][c][l], p[r][l], A[r][l], V[r][l]: the links' joint frames,
+ * bias accelerations and velocities. */
+static inline void link_wrench2(const uvms_link_pair *restrict k, int rn2, const double (*restrict R)[3][2],
+                                const double (*restrict p)[2], const double (*restrict A)[2],
+                                const double (*restrict V)[2], int hydro, int damp, const double *restrict down,
+                                const double *restrict nu_c, vrbi *restrict o, double (*restrict f)[6])
+{
+    double a[3][2], w[3][2], c[6][2], g[3][2], h[3][2], d[2], J[6][2], y[6][2], z[6][2], F[6][2];
+    for (int r = 0; r < 3; r++)
+        for (int l = 0; l < 2; l++) {
+            a[r][l] = R[r][0][l] * k->h[0][l] + R[r][1][l] * k->h[1][l] + R[r][2][l] * k->h[2][l];
+            w[r][l] = R[r][0][l] * k->u1[0][l] + R[r][1][l] * k->u1[1][l] + R[r][2][l] * k->u1[2][l];
+        }
+    for (int l = 0; l < 2; l++) {
+        const double v0 = k->b1[l] * w[0][l], v1 = k->b1[l] * w[1][l], v2 = k->b1[l] * w[2][l];
+        c[0][l] = v0 * w[0][l];
+        c[1][l] = v0 * w[1][l];
+        c[2][l] = v0 * w[2][l];
+        c[3][l] = v1 * w[1][l];
+        c[4][l] = v1 * w[2][l];
+        c[5][l] = v2 * w[2][l];
+    }
+    if (rn2 > 1) {
+        double t[3][2];
+        for (int r = 0; r < 3; r++)
+            for (int l = 0; l < 2; l++)
+                t[r][l] = R[r][0][l] * k->u2[0][l] + R[r][1][l] * k->u2[1][l] + R[r][2][l] * k->u2[2][l];
+        for (int l = 0; l < 2; l++) {
+            const double s0 = k->b2[l] * t[0][l], s1 = k->b2[l] * t[1][l], s2 = k->b2[l] * t[2][l];
+            c[0][l] = c[0][l] + s0 * t[0][l];
+            c[1][l] = c[1][l] + s0 * t[1][l];
+            c[2][l] = c[2][l] + s0 * t[2][l];
+            c[3][l] = c[3][l] + s1 * t[1][l];
+            c[4][l] = c[4][l] + s1 * t[2][l];
+            c[5][l] = c[5][l] + s2 * t[2][l];
+        }
+    }
+    for (int r = 0; r < 3; r++)
+        for (int l = 0; l < 2; l++) {
+            g[r][l] = a[r][l] + p[r][l] * (0.5 * k->m[l]);
+            h[r][l] = a[r][l] + p[r][l] * k->m[l];
+        }
+    for (int l = 0; l < 2; l++) {
+        d[l] = 2.0 * (g[0][l] * p[0][l] + g[1][l] * p[1][l] + g[2][l] * p[2][l]) + k->ra[l];
+        J[0][l] = (c[0][l] - (p[0][l] * g[0][l] + g[0][l] * p[0][l])) + d[l];
+        J[1][l] = c[1][l] - (p[0][l] * g[1][l] + g[0][l] * p[1][l]);
+        J[2][l] = c[2][l] - (p[0][l] * g[2][l] + g[0][l] * p[2][l]);
+        J[3][l] = (c[3][l] - (p[1][l] * g[1][l] + g[1][l] * p[1][l])) + d[l];
+        J[4][l] = c[4][l] - (p[1][l] * g[2][l] + g[1][l] * p[2][l]);
+        J[5][l] = (c[5][l] - (p[2][l] * g[2][l] + g[2][l] * p[2][l])) + d[l];
+    }
+    for (int l = 0; l < 2; l++) { /* y = I A, z = I V (vrbi_vec's sums) */
+        const double m = k->m[l];
+        y[0][l] = m * A[0][l] - (h[1][l] * A[5][l] - h[2][l] * A[4][l]);
+        y[1][l] = m * A[1][l] - (h[2][l] * A[3][l] - h[0][l] * A[5][l]);
+        y[2][l] = m * A[2][l] - (h[0][l] * A[4][l] - h[1][l] * A[3][l]);
+        y[3][l] = (h[1][l] * A[2][l] - h[2][l] * A[1][l]) + (J[0][l] * A[3][l] + J[1][l] * A[4][l] + J[2][l] * A[5][l]);
+        y[4][l] = (h[2][l] * A[0][l] - h[0][l] * A[2][l]) + (J[1][l] * A[3][l] + J[3][l] * A[4][l] + J[4][l] * A[5][l]);
+        y[5][l] = (h[0][l] * A[1][l] - h[1][l] * A[0][l]) + (J[2][l] * A[3][l] + J[4][l] * A[4][l] + J[5][l] * A[5][l]);
+        z[0][l] = m * V[0][l] - (h[1][l] * V[5][l] - h[2][l] * V[4][l]);
+        z[1][l] = m * V[1][l] - (h[2][l] * V[3][l] - h[0][l] * V[5][l]);
+        z[2][l] = m * V[2][l] - (h[0][l] * V[4][l] - h[1][l] * V[3][l]);
+        z[3][l] = (h[1][l] * V[2][l] - h[2][l] * V[1][l]) + (J[0][l] * V[3][l] + J[1][l] * V[4][l] + J[2][l] * V[5][l]);
+        z[4][l] = (h[2][l] * V[0][l] - h[0][l] * V[2][l]) + (J[1][l] * V[3][l] + J[3][l] * V[4][l] + J[4][l] * V[5][l]);
+        z[5][l] = (h[0][l] * V[1][l] - h[1][l] * V[0][l]) + (J[2][l] * V[3][l] + J[4][l] * V[4][l] + J[5][l] * V[5][l]);
+    }
+    for (int l = 0; l < 2; l++) { /* f = y + V x* z (uvms_cross_force) */
+        F[0][l] = y[0][l] + (V[4][l] * z[2][l] - V[5][l] * z[1][l]);
+        F[1][l] = y[1][l] + (V[5][l] * z[0][l] - V[3][l] * z[2][l]);
+        F[2][l] = y[2][l] + (V[3][l] * z[1][l] - V[4][l] * z[0][l]);
+        F[3][l] = y[3][l] + ((V[4][l] * z[5][l] - V[5][l] * z[4][l]) + (V[1][l] * z[2][l] - V[2][l] * z[1][l]));
+        F[4][l] = y[4][l] + ((V[5][l] * z[3][l] - V[3][l] * z[5][l]) + (V[2][l] * z[0][l] - V[0][l] * z[2][l]));
+        F[5][l] = y[5][l] + ((V[3][l] * z[4][l] - V[4][l] * z[3][l]) + (V[0][l] * z[1][l] - V[1][l] * z[0][l]));
+    }
+    if (hydro) {
+        const double d0 = down[0], d1 = down[1], d2 = down[2];
+        double rr[3][2];
+        for (int r = 0; r < 3; r++)
+            for (int l = 0; l < 2; l++)
+                rr[r][l] = (R[r][0][l] * k->rh[0][l] + R[r][1][l] * k->rh[1][l] + R[r][2][l] * k->rh[2][l]) +
+                           p[r][l] * k->kf[l];
+        for (int l = 0; l < 2; l++) {
+            F[0][l] = F[0][l] - d0 * k->kf[l];
+            F[1][l] = F[1][l] - d1 * k->kf[l];
+            F[2][l] = F[2][l] - d2 * k->kf[l];
+            F[3][l] = F[3][l] - (rr[1][l] * d2 - rr[2][l] * d1);
+            F[4][l] = F[4][l] - (rr[2][l] * d0 - rr[0][l] * d2);
+            F[5][l] = F[5][l] - (rr[0][l] * d1 - rr[1][l] * d0);
+        }
+    }
+    if (damp) {
+        double mm[3][2], uu[3][2], v[3][2], s[2];
+        for (int r = 0; r < 3; r++)
+            for (int l = 0; l < 2; l++) {
+                mm[r][l] = p[r][l] + (R[r][0][l] * k->mid[0][l] + R[r][1][l] * k->mid[1][l] + R[r][2][l] * k->mid[2][l]);
+                uu[r][l] = R[r][0][l] * k->u[0][l] + R[r][1][l] * k->u[1][l] + R[r][2][l] * k->u[2][l];
+            }
+        for (int l = 0; l < 2; l++) { /* v_point = V_l + w x mid0 - nu_c; v_perp = v_point - (v_point . u) u */
+            v[0][l] = V[0][l] + (V[4][l] * mm[2][l] - V[5][l] * mm[1][l]) - nu_c[0];
+            v[1][l] = V[1][l] + (V[5][l] * mm[0][l] - V[3][l] * mm[2][l]) - nu_c[1];
+            v[2][l] = V[2][l] + (V[3][l] * mm[1][l] - V[4][l] * mm[0][l]) - nu_c[2];
+        }
+        for (int l = 0; l < 2; l++) {
+            const double vu = -(v[0][l] * uu[0][l] + v[1][l] * uu[1][l] + v[2][l] * uu[2][l]);
+            v[0][l] = v[0][l] + uu[0][l] * vu;
+            v[1][l] = v[1][l] + uu[1][l] * vu;
+            v[2][l] = v[2][l] + uu[2][l] * vu;
+        }
+        for (int l = 0; l < 2; l++)
+            s[l] = k->kd[l] * sqrt(v[0][l] * v[0][l] + v[1][l] * v[1][l] + v[2][l] * v[2][l]);
+        for (int l = 0; l < 2; l++) {
+            const double F0 = v[0][l] * s[l], F1 = v[1][l] * s[l], F2 = v[2][l] * s[l];
+            F[0][l] = F[0][l] - F0;
+            F[1][l] = F[1][l] - F1;
+            F[2][l] = F[2][l] - F2;
+            F[3][l] = F[3][l] - (mm[1][l] * F2 - mm[2][l] * F1);
+            F[4][l] = F[4][l] - (mm[2][l] * F0 - mm[0][l] * F2);
+            F[5][l] = F[5][l] - (mm[0][l] * F1 - mm[1][l] * F0);
+        }
+    }
+    for (int l = 0; l < 2; l++) {
+        vrbi *ol = &o[l];
+        ol->m = k->m[l];
+        for (int r = 0; r < 3; r++) ol->h[r] = h[r][l];
+        for (int r = 0; r < 6; r++) ol->I[r] = J[r][l];
+        for (int r = 0; r < 6; r++) f[l][r] = F[r][l];
+    }
+}
+
 /* uvms_body_terms, also handing out the joints' motion axes S[i] = S_(i+1) and the links' inertias
  * I[b] (b >= 1) in the vehicle frame (the plant's articulated-body solve, below, needs them) */
 static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_plant_consts *k, int terms,
@@ -383,30 +527,47 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
             uvms_sub3(f[0] + 3, F, f[0] + 3);
         }
     }
-    /* forward along the chain: link b = i + 1's joint frame at (Rw, pw) in the vehicle frame (its
-     * z axis is the joint's: z = Rw e_z), velocity V, bias acceleration A, side by side in
-     * AV[j] = {A[j], V[j]} (link_wrench takes the two through the inertia together) */
-    /* (Rw, pw: initialised for the compilers' flow analysis; link 1 sets them) */
-    double Rw[3][3] = {{0.0}}, pw[3] = {0.0, 0.0, 0.0};
+    /* forward along the chain: link b = i + 1's joint frame at (R, p) in the vehicle frame (its z
+     * axis is the joint's: z = R e_z), its velocity V and bias acceleration A (AV[j] = {A[j], V[j]},
+     * as they run down the chain), kept two links side by side for link_wrench2: link i + 1 at
+     * [i / 2][..][i % 2] (a last link without a partner goes through link_wrench) */
+    double Rp[(UVMS_MAX_JOINTS + 1) / 2][3][3][2], pp[(UVMS_MAX_JOINTS + 1) / 2][3][2];
+    double Ap[(UVMS_MAX_JOINTS + 1) / 2][6][2], Vp[(UVMS_MAX_JOINTS + 1) / 2][6][2];
     double AV[6][2] = {{0.0, nu[0]}, {0.0, nu[1]}, {0.0, nu[2]}, {0.0, nu[3]}, {0.0, nu[4]}, {0.0, nu[5]}};
     for (int i = 0; i < m; i++) {
-        const int b = i + 1;
-        double *Si = S[i];
-        if (i == 0) { /* the first joint's parent is the vehicle */
-            turn_z(UVMS_C3(k->Fd[0]), cq[0], sq[0], Rw);
-            memcpy(pw, k->pd[0], sizeof pw);
-        } else { /* body_poses: R_b = R_(b-1) Fd Rz(q), p_b = p_(b-1) + R_(b-1) pd */
-            double dp[3], G[3][3];
-            uvms_mat3_vec(Rw, k->pd[i], dp);
-            uvms_mat3_mul(Rw, k->Fd[i], G);
-            turn_z(UVMS_C3(G), cq[i], sq[i], Rw);
-            uvms_add3(pw, dp, pw);
+        const int b = i + 1, j = i / 2, l = i % 2;
+        double (*R)[3][2] = Rp[j], (*pl)[2] = pp[j], *Si = S[i];
+        const double c = cq[i], sn = sq[i];
+        double G[3][3];
+        if (i == 0) { /* the first joint's parent is the vehicle: R = Fd Rz(q), p = pd */
+            memcpy(G, k->Fd[0], sizeof G);
+            for (int r = 0; r < 3; r++) pl[r][l] = k->pd[0][r];
+        } else { /* body_poses: R_b = R_(b-1) Fd Rz(q), p_b = p_(b-1) + R_(b-1) pd (G = R_(b-1) Fd and
+                  * R_(b-1) pd: uvms_mat3_mul's and uvms_mat3_vec's sums) */
+            const int jq = (i - 1) / 2, lq = (i - 1) % 2;
+            const double (*Q)[3][2] = UVMS_CC(Rp[jq]), *pd = k->pd[i];
+            const double (*F)[3] = UVMS_C3(k->Fd[i]);
+            for (int r = 0; r < 3; r++) {
+                const double q0 = Q[r][0][lq], q1 = Q[r][1][lq], q2 = Q[r][2][lq];
+                G[r][0] = q0 * F[0][0] + q1 * F[1][0] + q2 * F[2][0];
+                G[r][1] = q0 * F[0][1] + q1 * F[1][1] + q2 * F[2][1];
+                G[r][2] = q0 * F[0][2] + q1 * F[1][2] + q2 * F[2][2];
+                pl[r][l] = pp[jq][r][lq] + (q0 * pd[0] + q1 * pd[1] + q2 * pd[2]);
+            }
         }
-        double w[6], cb[6], V[6], *fb = f[b];
-        Si[3] = Rw[0][2];
-        Si[4] = Rw[1][2];
-        Si[5] = Rw[2][2];
-        uvms_cross(pw, Si + 3, Si); /* S = [p x z; z] */
+        for (int r = 0; r < 3; r++) { /* R = G Rz(q): columns c G_0 + s G_1, c G_1 - s G_0, G_2 */
+            R[r][0][l] = G[r][0] * c + G[r][1] * sn;
+            R[r][1][l] = G[r][1] * c - G[r][0] * sn;
+            R[r][2][l] = G[r][2];
+        }
+        const double p0 = pl[0][l], p1 = pl[1][l], p2 = pl[2][l];
+        double w[6], cb[6], V[6];
+        Si[3] = G[0][2];
+        Si[4] = G[1][2];
+        Si[5] = G[2][2];
+        Si[0] = p1 * Si[5] - p2 * Si[4]; /* S = [p x z; z] */
+        Si[1] = p2 * Si[3] - p0 * Si[5];
+        Si[2] = p0 * Si[4] - p1 * Si[3];
         uvms_scale3(qd[i], Si, w); /* w = S qd */
         uvms_scale3(qd[i], Si + 3, w + 3);
         /* V += S qd; A += V x (S qd) (written out: -O2 does not unroll these loops) */
@@ -416,9 +577,20 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
         cross_motion(V, w, cb);
         AV[0][0] = AV[0][0] + cb[0]; AV[1][0] = AV[1][0] + cb[1]; AV[2][0] = AV[2][0] + cb[2];
         AV[3][0] = AV[3][0] + cb[3]; AV[4][0] = AV[4][0] + cb[4]; AV[5][0] = AV[5][0] + cb[5];
-        /* f_b = I_b A + V x* (I_b V) - f_ext_b (link_wrench, which also hands out I_b) */
-        link_wrench(k, b, UVMS_C3(Rw), pw, UVMS_C2(AV), hydro, damp, down, nu_c, &I[b], fb);
+        for (int r = 0; r < 6; r++) {
+            Ap[j][r][l] = AV[r][0];
+            Vp[j][r][l] = AV[r][1];
+        }
+        if (l == 0 && i + 1 == m) { /* f_b = I_b A + V x* (I_b V) - f_ext_b (link_wrench, with I_b) */
+            double Rw[3][3], pw[3] = {p0, p1, p2};
+            for (int r = 0; r < 3; r++)
+                for (int cc = 0; cc < 3; cc++) Rw[r][cc] = R[r][cc][0];
+            link_wrench(k, b, UVMS_C3(Rw), pw, UVMS_C2(AV), hydro, damp, down, nu_c, &I[b], f[b]);
+        }
     }
+    for (int j = 0; 2 * j + 2 <= m; j++) /* the pairs' f_b and I_b */
+        link_wrench2(&k->lp[j], k->rn2[j], UVMS_CC(Rp[j]), UVMS_C2(pp[j]), UVMS_C2(Ap[j]), UVMS_C2(Vp[j]), hydro,
+                     damp, down, nu_c, &I[2 * j + 1], f + 2 * j + 1);
     /* backward: Ft = sum_(k >= b) f_k, tau; Ic = sum_(k >= b) I_k, the mass matrix's columns */
     double Ft[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     vrbi Ic = {0.0, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0, 0.0, 0.0}};
@@ -584,17 +756,17 @@ static inline void sym6_vec(const double *A, const double x[6], double y[6])
     y[0] = y0; y[1] = y1; y[2] = y2; y[3] = y3; y[4] = y4; y[5] = y5;
 }
 
-/* P = A - W U^T (packed; W U^T is symmetric here: W = U / D) */
+/* P = A - W U^T (packed; W U^T is symmetric here: W = U / D), by rows, two entries at a time */
 static inline void sym6_downdate(const double *A, const double W[6], const double U[6], double *P)
 {
-#define DD(r, c) P[SYM(r, c)] = A[SYM(r, c)] - W[r] * U[c]
-    DD(0, 0);
-    DD(1, 0); DD(1, 1);
-    DD(2, 0); DD(2, 1); DD(2, 2);
-    DD(3, 0); DD(3, 1); DD(3, 2); DD(3, 3);
-    DD(4, 0); DD(4, 1); DD(4, 2); DD(4, 3); DD(4, 4);
-    DD(5, 0); DD(5, 1); DD(5, 2); DD(5, 3); DD(5, 4); DD(5, 5);
-#undef DD
+    for (int r = 0; r < 6; r++) {
+        const int o = SYM(r, 0);
+        const double w = W[r];
+        int c = 0;
+        for (; c + 1 <= r; c += 2)
+            for (int l = 0; l < 2; l++) P[o + c + l] = A[o + c + l] - w * U[c + l];
+        if (c <= r) P[o + c] = A[o + c] - w * U[c];
+    }
 }
 
 /* zdd = M^-1 x by the articulated-body recursion above; M is the one uvms_body_terms builds from
@@ -619,12 +791,10 @@ static int aba_solve(const uvms_plant_model *pm, int added, const double (*S)[6]
         double D = dot6(Si, U) + pm->chain.armature[i];
         if (!(D > 0.0)) return UVMS_E_SINGULAR;
         double iD = 1.0 / D, si = (x[6 + i] - dot6(Si, pa)) * iD;
-        Wi[0] = U[0] * iD; Wi[1] = U[1] * iD; Wi[2] = U[2] * iD;
-        Wi[3] = U[3] * iD; Wi[4] = U[4] * iD; Wi[5] = U[5] * iD;
+        for (int r = 0; r < 6; r++) Wi[r] = U[r] * iD;
         s[i] = si;
         sym6_downdate(A, Wi, U, P);
-        pa[0] = pa[0] + U[0] * si; pa[1] = pa[1] + U[1] * si; pa[2] = pa[2] + U[2] * si;
-        pa[3] = pa[3] + U[3] * si; pa[4] = pa[4] + U[4] * si; pa[5] = pa[5] + U[5] * si;
+        for (int r = 0; r < 6; r++) pa[r] = pa[r] + U[r] * si;
     }
     /* the base: I_0 (+ M_A) + P_1, into a 6 x 6's lower triangle */
     const uvms_plant_consts *k = &pm->k;
@@ -654,8 +824,7 @@ static int aba_solve(const uvms_plant_model *pm, int added, const double (*S)[6]
         const double *Si = S[i];
         double q = s[i] - dot6(W[i], a);
         zdd[6 + i] = q;
-        a[0] = a[0] + Si[0] * q; a[1] = a[1] + Si[1] * q; a[2] = a[2] + Si[2] * q;
-        a[3] = a[3] + Si[3] * q; a[4] = a[4] + Si[4] * q; a[5] = a[5] + Si[5] * q;
+        for (int r = 0; r < 6; r++) a[r] = a[r] + Si[r] * q;
     }
     return UVMS_OK;
 }
@@ -670,6 +839,7 @@ static inline double thrust_of(const uvms_plant_model *pm, double c, int *seg)
     const int n = pm->p.n_curve;
     double x = UVMS_PWM_CENTER + UVMS_PWM_SPAN * uvms_clip(c, -1.0, 1.0);
     int j = (*seg < n - 1) ? *seg : n - 2; /* (uvms_interp_seg may leave n - 1) */
+    if (j < 0) j = 0; /* (a hint from the caller's state: any value) */
     if (!(xp[j] < x && x < xp[j + 1])) { /* another segment: the nearest strictly containing x, if any */
         while (j + 2 < n && xp[j + 1] <= x) j++;
         while (j > 0 && xp[j] >= x) j--;
@@ -838,12 +1008,28 @@ static inline void angle_near(double c0, double s0, double a0, double a, double 
     }
 }
 
-static void angles_near(const angles_sc *t0, const double *rpy0, const double *q0, const double *rpy,
-                        const double *q, int m, angles_sc *t)
+/* angle_near for the n angles a[0..n) from a0[0..n) (roll, pitch, yaw, then the joints: adjacent in
+ * the packed state), two at a time: when both steps are small the pair takes the same operations
+ * side by side (the compiler can take them as two-wide operations), each value the one of angle_near */
+static void angles_near(const angles_sc *t0, const double *a0, const double *a, int n, angles_sc *t)
 {
-    for (int k = 0; k < 3; k++) angle_near(t0->c[k], t0->s[k], rpy0[k], rpy[k], &t->c[k], &t->s[k]);
-    for (int j = 0; j < m; j++)
-        angle_near(t0->c[3 + j], t0->s[3 + j], q0[j], q[j], &t->c[3 + j], &t->s[3 + j]);
+    int i = 0;
+    for (; i + 2 <= n; i += 2) {
+        double d[2] = {a[i] - a0[i], a[i + 1] - a0[i + 1]};
+        if (!(fabs(d[0]) <= UVMS_SMALL_ANGLE && fabs(d[1]) <= UVMS_SMALL_ANGLE)) {
+            angle_near(t0->c[i], t0->s[i], a0[i], a[i], &t->c[i], &t->s[i]);
+            angle_near(t0->c[i + 1], t0->s[i + 1], a0[i + 1], a[i + 1], &t->c[i + 1], &t->s[i + 1]);
+            continue;
+        }
+        for (int l = 0; l < 2; l++) {
+            double dl = d[l], d2 = dl * dl, c0 = t0->c[i + l], s0 = t0->s[i + l];
+            double sd = dl + dl * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)));
+            double cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))));
+            t->c[i + l] = c0 * cd - s0 * sd;
+            t->s[i + l] = s0 * cd + c0 * sd;
+        }
+    }
+    if (i < n) angle_near(t0->c[i], t0->s[i], a0[i], a[i], &t->c[i], &t->s[i]);
 }
 
 int uvms_plant_dynamics(const uvms_plant_model *pm, const uvms_plant_state *x, const double *tau_q,
@@ -927,8 +1113,8 @@ int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, 
     const double *vc = v_c_ned ? v_c_ned : zero3;
     double X[UVMS_PLANT_NX], Xs[UVMS_PLANT_NX], k1[UVMS_PLANT_NX], k2[UVMS_PLANT_NX],
         k3[UVMS_PLANT_NX], k4[UVMS_PLANT_NX];
-    int seg[UVMS_MAX_THRUSTERS]; /* the first stage's search starts from the curve's middle segment */
-    for (int i = 0; i < nt; i++) seg[i] = (pm->p.n_curve - 1) / 2;
+    int seg[UVMS_MAX_THRUSTERS]; /* the first stage's search starts from the last step's segment */
+    for (int i = 0; i < nt; i++) seg[i] = x->seg[i];
     angles_sc t0, t;
     uvms_msg_ok(msg, msg_len);
     /* one pass over all inputs; the checks that name the variable run only if something is not
@@ -955,13 +1141,13 @@ int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, 
     angles_of(X + 3, X + 6, m, &t0);
     if ((rc = derivative(pm, X, &t0, c_c, tau_c, vc, seg, k1, msg, msg_len))) return rc;
     rk_axpy(nx, X, h2, k1, Xs);
-    angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
+    angles_near(&t0, X + 3, Xs + 3, 3 + m, &t);
     if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k2, msg, msg_len))) return rc;
     rk_axpy(nx, X, h2, k2, Xs);
-    angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
+    angles_near(&t0, X + 3, Xs + 3, 3 + m, &t);
     if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k3, msg, msg_len))) return rc;
     rk_axpy(nx, X, dt, k3, Xs);
-    angles_near(&t0, X + 3, X + 6, Xs + 3, Xs + 6, m, &t);
+    angles_near(&t0, X + 3, Xs + 3, 3 + m, &t);
     if ((rc = derivative(pm, Xs, &t, c_c, tau_c, vc, seg, k4, msg, msg_len))) return rc;
     rk_combine(nx, X, h6, k1, k2, k3, k4, Xs);
     if (uvms_finite_probe(Xs, nx) != 0.0 &&
@@ -972,6 +1158,7 @@ int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, 
     memcpy(x->nu, Xs + 6 + m, 6 * sizeof(double));
     memcpy(x->qd, Xs + 12 + m, (size_t)m * sizeof(double));
     memcpy(x->c_act, Xs + 12 + 2 * m, (size_t)nt * sizeof(double));
+    for (int i = 0; i < nt; i++) x->seg[i] = seg[i];
     return UVMS_OK;
 }
 

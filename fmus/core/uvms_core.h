@@ -156,6 +156,14 @@ typedef struct {
     int damping, hydrostatics, added_mass; /* PlantSwitches, 1 = on */
 } uvms_plant_switches;
 
+/* The link constants of uvms_plant_consts (below) for links b = 2j + 1 and 2j + 2 side by side,
+ * [..][0] and [..][1] (the evaluation takes the two links' wrenches together, plant.c): lm, lh,
+ * ru[0], rb[0], ru[1], rb[1], ra, kf, rh, mid, u, kd of the two */
+typedef struct {
+    double m[2], h[3][2], u1[3][2], b1[2], u2[3][2], b2[2], ra[2], kf[2], rh[3][2], mid[3][2], u[3][2],
+        kd[2];
+} uvms_link_pair;
+
 /* Constants of every evaluation of the plant's dynamics, derived from p and the chain by
  * uvms_plant_init (plant.c uses them; nothing else needs to fill them). Link b = 1..m is the child of
  * joint i = b - 1; body 0 is the vehicle with the arm's base. The link quantities are expressed in
@@ -180,7 +188,9 @@ typedef struct {
      * the unit eigenvectors of the other two, rb[t] their eigenvalues' differences from ra (a term
      * of at most rounding size, as for a body symmetric about an axis, is dropped: rn = 1) */
     double ra[UVMS_MAX_JOINTS + 1], rb[UVMS_MAX_JOINTS + 1][2], ru[UVMS_MAX_JOINTS + 1][2][3];
+    uvms_link_pair lp[UVMS_MAX_JOINTS / 2]; /* links 2j + 1, 2j + 2 (j < m / 2) side by side */
     int rn[UVMS_MAX_JOINTS + 1];
+    int rn2[UVMS_MAX_JOINTS / 2]; /* max(rn) of the pair lp[j] */
 } uvms_plant_consts;
 
 typedef struct {
@@ -193,6 +203,9 @@ typedef struct {
 
 typedef struct {
     double eta[6], q[UVMS_MAX_JOINTS], nu[6], qd[UVMS_MAX_JOINTS], c_act[UVMS_MAX_THRUSTERS];
+    /* each thruster's thrust-curve segment at the end of the last uvms_plant_step, where the next
+     * step's search starts: a hint only (any value gives the same results; 0 is fine) */
+    int seg[UVMS_MAX_THRUSTERS];
 } uvms_plant_state;
 
 /* checks p (uvms_params_check); a payload change = a new init with p.payload_mass changed */
