@@ -420,7 +420,8 @@ static inline void link_wrench2(const uvms_link_pair *restrict k, int rn2, const
         J[4][l] = c[4][l] - (p[1][l] * g[2][l] + g[1][l] * p[2][l]);
         J[5][l] = (c[5][l] - (p[2][l] * g[2][l] + g[2][l] * p[2][l])) + d[l];
     }
-    for (int l = 0; l < 2; l++) { /* y = I A, z = I V (vrbi_vec's sums) */
+    for (int l = 0; l < 2; l++) { /* y = I A, z = I V (vrbi_vec's sums; in one loop, sharing the loads of m, h, J:
+                                   * a helper called for each costs ~400 instructions per plant step) */
         const double m = k->m[l];
         y[0][l] = m * A[0][l] - (h[1][l] * A[5][l] - h[2][l] * A[4][l]);
         y[1][l] = m * A[1][l] - (h[2][l] * A[3][l] - h[0][l] * A[5][l]);
