@@ -80,3 +80,15 @@ def test_without_a_compiler_the_core_is_unavailable(tmp_path, monkeypatch):
     monkeypatch.setattr(truth, "_LIB", {})
     with pytest.raises(truth.CoreUnavailable, match="no C compiler 'no-such-cc'"):
         truth.core_library(cc="no-such-cc")
+
+
+@pytest.mark.parametrize("backend", truth.BACKENDS)
+def test_a_sample_at_the_pitch_singularity_is_a_state_error_in_both(backend):
+    from uvms_fmu.errors import StateError
+
+    params = load_uvms("bluerov2_heavy", "alpha5")
+    log = list(_log(params, 5, np.random.default_rng(8)))
+    log[0][3, 4] = math.radians(89.5)  # the 4th sample's pitch
+    with pytest.raises(StateError, match="pitch"):
+        truth.lumped_disturbance_series(params, [(-math.inf, PlantModel(params))], np.arange(5) * 0.01, 0.01,
+                                        *log, backend=backend)

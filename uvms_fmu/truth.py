@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import cparams as cp
+from .errors import StateError
 from .native import NativeUnavailable, cached_build
 
 BACKENDS = ("c", "numpy")
@@ -114,8 +115,8 @@ def lumped_disturbance_series(nominal_params, plant_models, t, dt, xi, xidot, ze
         x_c[:] = xi[i]
         xd_c[:] = xidot[i]
         rc = lib.uvms_nominal_task(C.byref(nm), cp.dptr(x_c), cp.dptr(xd_c), C.byref(task), msg, len(msg))
-        if rc != cp.OK:  # (the numpy model raises StateError at the same states: pitch +-90 deg)
-            raise CoreUnavailable(f"uvms_nominal_task at t = {t[i]:g} s: {msg.value.decode()}")
+        if rc != cp.OK:  # the numpy model's StateError, at the same states (pitch +-89 deg)
+            raise StateError(f"d_true at t = {t[i]:g} s: {msg.value.decode()}")
         zd = zetadot[i]
         if dtau.any():
             model = plant_models[k][1]
