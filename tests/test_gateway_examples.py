@@ -16,7 +16,7 @@ from gateway.config import load_config, parse_config
 from uvms_fmu.errors import ConfigError
 from uvms_fmu.fmu.testing import build_once
 
-from test_gateway_loop import dialect, free_port  # noqa: F401  (fixture)
+from gateway_rig import free_port
 
 GW = Path(__file__).resolve().parents[1] / "gateway"
 KEY = bytes(range(7, 39))

@@ -8,10 +8,7 @@ falls back to zero thrust for good. Disarm is always zero. Real FMU, virtual CAN
 
 from __future__ import annotations
 
-import copy
 import math
-import time
-import tomllib
 
 import numpy as np
 import pytest
@@ -20,9 +17,8 @@ from gateway.config import parse_config
 from gateway.fmu_host import FmuError
 from gateway.safety import Output, State
 
-from test_gateway_loop import DT, EXAMPLE, GCS, Rig, dialect, gateway_fmu  # noqa: F401  (fixtures)
+from gateway_rig import DT, GCS, Rig, drain, example_dict
 
-BASE = tomllib.loads(EXAMPLE.read_text())
 GCS_TIMEOUT = 0.5
 ZERO8 = [0] * 8
 f32 = lambda x: float(np.float32(x))  # noqa: E731
@@ -42,10 +38,8 @@ class HbRig(Rig):
 
 
 def make_rig(fmu, dialect, action):
-    d = copy.deepcopy(BASE)
-    d["fmu"]["path"] = str(fmu)
-    d["rates"]["status_hz"] = 10
-    d["safety"].update({"esc_timeout": 0.3, "failsafe_action": action, "gcs_timeout": GCS_TIMEOUT})
+    d = example_dict(fmu)
+    d["safety"].update({"failsafe_action": action, "gcs_timeout": GCS_TIMEOUT})
     d["planner"] = {"mode": "vehicle", "duration": 5.0}
     r = HbRig(parse_config(d, f"{action}.toml"), dialect)
     r.gw.configure()
@@ -53,8 +47,8 @@ def make_rig(fmu, dialect, action):
 
 
 @pytest.fixture(params=["zero", "hold"])
-def rig(request, gateway_fmu, dialect):
-    r = make_rig(gateway_fmu, dialect, request.param)
+def rig(request, fmu, dialect):
+    r = make_rig(fmu, dialect, request.param)
     try:
         yield r
     finally:
@@ -62,10 +56,7 @@ def rig(request, gateway_fmu, dialect):
 
 
 def arm(r):
-    for _ in range(3):
-        r.cycle()
-    r.command(r.gcs, True)
-    r.cycle()
+    r.arm(check=False)
     assert r.gw.state is State.ARMED, r.gw.reasons
     for _ in range(10):
         r.cycle()
@@ -73,12 +64,7 @@ def arm(r):
 
 
 def status(r):
-    time.sleep(0.002)
-    out = []
-    while (m := r.gcs.recv_msg()) is not None:
-        if m.get_type() == "UVMS_CONTROLLER_STATUS":
-            out.append(m)
-    return out
+    return drain(r.gcs, "UVMS_CONTROLLER_STATUS")
 
 
 def test_arm_refused_without_sensors_or_ground_station(rig):
@@ -132,7 +118,7 @@ def test_fmu_error_is_zero_in_both_modes(rig, monkeypatch):
 
 def test_disarm_is_zero_in_both_modes(rig):
     arm(rig)
-    rig.command(rig.gcs, False)
+    rig.command(False)
     rig.cycle()
     assert rig.gw.state is State.DISARMED and rig.gw.output is Output.ZERO
     assert rig.raw_commands[-1] == ZERO8
@@ -195,6 +181,6 @@ def test_ground_station_lost(rig):
         assert rig.raw_commands[-1] == ZERO8
     assert status(rig)[-1].failsafe_state == 3
     # arming again leaves the failsafe (and the hold)
-    rig.command(rig.gcs, True)
+    rig.command(True)
     rig.cycle()
     assert gw.state is State.ARMED and gw.output is Output.RUN and gw.hold_pose is None

@@ -23,7 +23,7 @@ from uvms_fmu.fmu.slave import Slave
 from uvms_fmu.fmu.testing import build_once
 from uvms_fmu.planner import quintic
 
-from test_gateway_loop import DT, EXAMPLE, Rig, arm, dialect, gateway_fmu  # noqa: F401  (fixtures)
+from gateway_rig import DT, EXAMPLE, Rig, example_dict
 
 BASE = tomllib.loads(EXAMPLE.read_text())
 N = 10  # task axes of the built FMUs: 6 + 4 joints
@@ -38,12 +38,9 @@ def planner_fmu(tmp_path_factory):
 
 
 def make_config(fmu_path, planner, consts=None):
-    d = copy.deepcopy(BASE)
-    d["fmu"]["path"] = str(fmu_path)
+    d = example_dict(fmu_path)
     if consts is not None:
         d["fmu"]["inputs"] = consts
-    d["rates"]["status_hz"] = 10
-    d["safety"]["esc_timeout"] = 0.3
     d["planner"] = planner
     return parse_config(d, "goals.toml")
 
@@ -134,7 +131,7 @@ def test_hold_setpoint_latches_position_yaw_and_joints():
     assert gl.hold_setpoint(xi_d, meas) == [5, 6, 7, 0.1, 0.2, 0.6, 0, 0.9, 0, 0]
 
 
-def test_planner_config_errors(gateway_fmu, tmp_path):
+def test_planner_config_errors(fmu, tmp_path):
     for planner, field in [({"mode": "arm", "duration": 1.0}, "planner.mode"),
                            ({"mode": "vehicle", "duration": 0.0}, "planner.duration"),
                            ({"mode": "end_effector", "duration": 1.0}, "planner.path"),
@@ -145,7 +142,7 @@ def test_planner_config_errors(gateway_fmu, tmp_path):
                             "rates.loop_hz"),
                            ({"mode": "vehicle", "duration": 1.0, "speed": 2}, "planner.speed")]:
         with pytest.raises(ConfigError) as ei:
-            make_config(gateway_fmu, planner)
+            make_config(fmu, planner)
         assert ei.value.field == field, str(ei.value)
     d = copy.deepcopy(BASE)
     d["planner"] = {"mode": "vehicle", "duration": 1.0}
@@ -172,12 +169,12 @@ def run_and_record(rig, cycles):
     return out
 
 
-def test_goal_policy_who_may_send_and_what(gateway_fmu, dialect):
-    r = Rig(make_config(gateway_fmu, {"mode": "vehicle", "duration": 2.0}), dialect)
+def test_goal_policy_who_may_send_and_what(fmu, dialect):
+    r = Rig(make_config(fmu, {"mode": "vehicle", "duration": 2.0}), dialect)
     try:
         gw = r.gw
         gw.configure()
-        arm(r)
+        r.arm()
         before = list(gw.setpoint["xi_d"])
         send_goal(r, r.rogue, 1.0, 0.0, 0.0, 0.0)
         send_goal(r, r.gcs, 1.0, 0.0, 0.0, 0.0, target=7)  # another vehicle's: ignored
@@ -192,15 +189,15 @@ def test_goal_policy_who_may_send_and_what(gateway_fmu, dialect):
         r.close()
 
 
-def test_vehicle_goal_moves_xi_d_along_the_minimum_jerk_move(gateway_fmu, planner_fmu, dialect):
+def test_vehicle_goal_moves_xi_d_along_the_minimum_jerk_move(fmu, planner_fmu, dialect):
     T = 0.5
     for planner in ({"mode": "vehicle", "duration": T},
                     {"mode": "vehicle", "duration": T, "path": str(planner_fmu)}):
-        r = Rig(make_config(gateway_fmu, planner), dialect)
+        r = Rig(make_config(fmu, planner), dialect)
         try:
             gw = r.gw
             gw.configure()
-            arm(r)
+            r.arm()
             start = list(gw.setpoint["xi_d"])
             assert start[2] == 0.5  # [fmu.inputs] xi_d[3] = 0.5 of the example
             send_goal(r, r.gcs, 1.0, -0.5, 0.8, -3.0)
@@ -233,7 +230,7 @@ def test_end_effector_goal_chains_the_planner_fmu(fmi, tmp_path_factory, dialect
     try:
         gw = r.gw
         gw.configure()
-        arm(r)
+        r.arm()
         send_goal(r, r.gcs, *goal, 0.0)
         rec = run_and_record(r, 40)
         assert gw.stats["goals"] == 1, list(gw.errors)

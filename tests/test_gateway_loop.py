@@ -4,150 +4,25 @@ called with now = k * period, so the timeouts are exact and the test is fast."""
 
 from __future__ import annotations
 
-import copy
 import math
 import socket
 import time
-import tomllib
-import uuid
-from pathlib import Path
 
 import can
 import pytest
-from dronecan.transport import Frame as DcFrame
-from dronecan.transport import Transfer as DcTransfer
 
 from gateway import dronecan as dc
 from gateway import mavlink as gm
 from gateway.config import parse_config
-from gateway.loop import ACTIVE, FINALIZED, INACTIVE, Gateway, LifecycleError
-from gateway.safety import MAV_CMD_COMPONENT_ARM_DISARM, State
-from uvms_fmu.fmu.testing import build_once
+from gateway.loop import ACTIVE, FINALIZED, INACTIVE, LifecycleError
+from gateway.safety import State
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "gateway" / "example.toml"
-DT = 0.01
-ESC_NODE = 20
-GCS, ROGUE = 255, 42
-
-
-@pytest.fixture(scope="session")
-def gateway_fmu(tmp_path_factory):
-    return build_once(tmp_path_factory.getbasetemp() / "fmus")["UVMSController", 2]
-
-
-@pytest.fixture(scope="module")
-def dialect():
-    return gm.load_dialect()
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Rig:
-    """The gateway with its two buses, a ground station, a rogue system and simulated ESCs."""
-
-    def __init__(self, config, dialect):
-        self.dialect = dialect
-        channel = f"uvms_gw_{uuid.uuid4().hex}"
-        self.gw_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-        self.esc_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-        port = free_port()
-        self.gw_mav = gm.connect(f"udpin:127.0.0.1:{port}", dialect, source_system=1, source_component=1)
-        self.gcs = gm.connect(f"udpout:127.0.0.1:{port}", dialect, source_system=GCS, source_component=190)
-        self.rogue = gm.connect(f"udpout:127.0.0.1:{port}", dialect, source_system=ROGUE, source_component=190)
-        self.gw = Gateway(config, bus=self.gw_bus, mavlinks=[self.gw_mav], dialect=dialect)
-        self.now = 0.0
-        self.k = 0
-        self.esc_tid = 0
-        self.send_attitude = True
-        self.silent_escs: set[int] = set()
-        self.pending: dict[int, list] = {}  # RawCommand frames being collected, by transfer id
-        self.raw_commands: list[list[int]] = []  # decoded by the dronecan package
-        self.node_status = 0
-
-    def close(self):
-        if self.gw.lifecycle != FINALIZED:
-            self.gw.shutdown()
-        for c in (self.gw_mav, self.gcs, self.rogue):
-            c.close()
-        self.gw_bus.shutdown()
-        self.esc_bus.shutdown()
-
-    # ------------------------------------------------------------------ what the vehicle sends
-    def sensors(self):
-        d, ms = self.dialect, int(self.now * 1000)
-        if self.send_attitude:
-            self.gcs.mav.send(d.MAVLink_attitude_message(ms, 0.01, -0.02, 0.1, 0.0, 0.0, 0.0))
-        self.gcs.mav.send(d.MAVLink_local_position_ned_message(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-        self.gcs.mav.send(gm.joint_state_message(d, ms, [0.0, 0.5, 0.5, 0.0], [0.0] * 4))
-
-    def esc_status(self):
-        for i in range(8):
-            if i in self.silent_escs:
-                continue
-            s = dc.EscStatus(0, 16.0, 1.0, 300.0, 1000, 10, i)
-            for can_id, data in dc.encode_esc_status(s, source_node_id=ESC_NODE, transfer_id=self.esc_tid):
-                self.esc_bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=True))
-            self.esc_tid = dc.next_transfer_id(self.esc_tid)
-
-    def command(self, conn, arm: bool, target=1):
-        conn.mav.send(self.dialect.MAVLink_command_long_message(
-            target, 1, MAV_CMD_COMPONENT_ARM_DISARM, 0, 1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0))
-        time.sleep(0.002)
-
-    # ------------------------------------------------------------------ one cycle
-    def cycle(self, sensors=True):
-        if sensors:
-            self.sensors()
-        if self.k % 5 == 0:
-            self.esc_status()
-        time.sleep(0.0005)  # loopback UDP: let the datagrams land
-        out = self.gw.cycle(self.now)
-        self.collect()
-        self.now = round(self.now + DT, 9)
-        self.k += 1
-        return out
-
-    def collect(self):
-        """Decode every RawCommand the gateway sent with the dronecan package."""
-        while (msg := self.esc_bus.recv(timeout=0.0)) is not None:
-            f = dc.parse_can_id(msg.arbitration_id)
-            if f.data_type_id == dc.NODE_STATUS_ID:
-                self.node_status += 1
-                continue
-            assert f.data_type_id == dc.RAW_COMMAND_ID and f.source_node_id == 10
-            start, end, _, tid = dc.parse_tail(msg.data[-1])
-            if start:
-                self.pending[tid] = []
-            self.pending[tid].append(DcFrame(msg.arbitration_id, bytes(msg.data)))
-            if end:
-                t = DcTransfer()
-                t.from_frames(self.pending.pop(tid))
-                self.raw_commands.append(list(t.payload.cmd))
-
-    def acks(self, conn):
-        out = []
-        while (m := conn.recv_msg()) is not None:
-            if m.get_type() == "COMMAND_ACK":
-                out.append(m.result)
-        return out
-
-
-def config_for(fmu_path, **safety):
-    d = tomllib.loads(EXAMPLE.read_text())
-    d = copy.deepcopy(d)
-    d["fmu"]["path"] = str(fmu_path)
-    d["rates"]["status_hz"] = 10
-    d["safety"].update({"esc_timeout": 0.3, **safety})
-    return parse_config(d, "test.toml")
+from gateway_rig import DT, GCS, Rig, drain, example_dict
 
 
 @pytest.fixture
-def rig(gateway_fmu, dialect):
-    r = Rig(config_for(gateway_fmu), dialect)
+def rig(fmu, dialect):
+    r = Rig(parse_config(example_dict(fmu), "test.toml"), dialect)
     r.gw.configure()
     try:
         yield r
@@ -155,20 +30,11 @@ def rig(gateway_fmu, dialect):
         r.close()
 
 
-def arm(rig):
-    for _ in range(3):
-        rig.cycle()
-    rig.command(rig.gcs, True)
-    rig.cycle()
-    assert rig.gw.state is State.ARMED, rig.gw.reasons
-    assert rig.acks(rig.gcs)[-1] == 0  # MAV_RESULT_ACCEPTED
-
-
 def test_arm_only_from_the_ground_station_then_commands_flow(rig):
     gw = rig.gw
     assert gw.lifecycle == INACTIVE and gw.state is State.DISARMED
     # arm with no sensor data yet: refused, and why
-    rig.command(rig.gcs, True)
+    rig.command(True)
     rig.cycle(sensors=False)
     assert gw.state is State.DISARMED
     assert rig.acks(rig.gcs) == [1]  # MAV_RESULT_TEMPORARILY_REJECTED
@@ -178,15 +44,15 @@ def test_arm_only_from_the_ground_station_then_commands_flow(rig):
     assert all(c == [0] * 8 for c in rig.raw_commands)  # disarmed: zeros, every cycle
     assert len(rig.raw_commands) == rig.k and rig.node_status >= 1
     # a system that is not a ground station: ignored, no ack
-    rig.command(rig.rogue, True)
+    rig.command(True, rig.rogue)
     rig.cycle()
     assert gw.state is State.DISARMED and gw.stats["arm_denied"] == 1 and rig.acks(rig.rogue) == []
     # another vehicle's id: ignored
-    rig.command(rig.gcs, True, target=7)
+    rig.command(True, target=7)
     rig.cycle()
     assert gw.state is State.DISARMED
     # the ground station
-    rig.command(rig.gcs, True)
+    rig.command(True)
     rig.cycle()
     assert gw.state is State.ARMED and gw.lifecycle == ACTIVE, gw.errors
     assert rig.acks(rig.gcs)[-1] == 0
@@ -207,7 +73,7 @@ def test_arm_only_from_the_ground_station_then_commands_flow(rig):
         if abs(v) < gw.config.safety.max_command - 1e-9 and abs(o[m.fmu]) > 1e-3:
             assert v == pytest.approx(-o[m.fmu] if m.reverse else o[m.fmu])
     # the ground station disarms: zero in that cycle, and why
-    rig.command(rig.gcs, False)
+    rig.command(False)
     rig.cycle()
     assert gw.state is State.DISARMED and gw.reasons == [f"disarmed by system {GCS}"]
     assert rig.raw_commands[-1] == [0] * 8
@@ -215,7 +81,7 @@ def test_arm_only_from_the_ground_station_then_commands_flow(rig):
 
 
 def test_attitude_lost_failsafe_within_the_timeout(rig):
-    arm(rig)
+    rig.arm()
     gw = rig.gw
     for _ in range(20):
         rig.cycle()
@@ -236,13 +102,13 @@ def test_attitude_lost_failsafe_within_the_timeout(rig):
     for _ in range(3):
         rig.cycle()
         assert rig.raw_commands[-1] == [0] * 8
-    rig.command(rig.gcs, True)
+    rig.command(True)
     rig.cycle()
     assert gw.state is State.ARMED
 
 
 def test_esc_telemetry_loss_fails_the_thruster_and_tells_the_fmu(rig):
-    arm(rig)
+    rig.arm()
     gw = rig.gw
     for _ in range(10):
         rig.cycle()
@@ -254,7 +120,7 @@ def test_esc_telemetry_loss_fails_the_thruster_and_tells_the_fmu(rig):
     assert gw.fmu.get(["thruster_enabled[4]", "thruster_enabled[3]"]) == [False, True]
     assert gw.state is State.ARMED  # degraded, not failsafe: the FMU re-allocates
     assert rig.raw_commands[-1][3] == 0 and any(c != 0 for c in rig.raw_commands[-1])
-    status = [m for m in _drain(rig.gcs) if m.get_type() == "UVMS_CONTROLLER_STATUS"]
+    status = drain(rig.gcs, "UVMS_CONTROLLER_STATUS")
     assert status and status[-1].thruster_failed == 1 << 3 and status[-1].failsafe_state == 1
     rig.silent_escs = set()  # telemetry back: the thruster is usable again
     for _ in range(6):
@@ -262,15 +128,8 @@ def test_esc_telemetry_loss_fails_the_thruster_and_tells_the_fmu(rig):
     assert gw.failed_escs == set() and gw.fmu.get(["thruster_enabled[4]"]) == [True]
 
 
-def _drain(conn):
-    out = []
-    while (m := conn.recv_msg()) is not None:
-        out.append(m)
-    return out
-
-
 def test_nan_from_the_fmu_is_a_failsafe(rig, monkeypatch):
-    arm(rig)
+    rig.arm()
     gw = rig.gw
     rig.cycle()
     real = gw.fmu.step
@@ -281,7 +140,7 @@ def test_nan_from_the_fmu_is_a_failsafe(rig, monkeypatch):
 
 
 def test_garbage_from_the_buses_does_not_crash_the_loop(rig):
-    arm(rig)
+    rig.arm()
     gw = rig.gw
     d = rig.dialect
     # a NaN attitude is not passed to the FMU; a JOINT_STATE with count > 8 is rejected
@@ -308,8 +167,8 @@ def test_garbage_from_the_buses_does_not_crash_the_loop(rig):
     assert gw.state is State.ARMED
 
 
-def test_lifecycle(gateway_fmu, dialect):
-    r = Rig(config_for(gateway_fmu), dialect)
+def test_lifecycle(fmu, dialect):
+    r = Rig(parse_config(example_dict(fmu), "test.toml"), dialect)
     try:
         gw = r.gw
         with pytest.raises(LifecycleError):

@@ -4,10 +4,8 @@ body velocity nu[1..3] and attitude eta[4..6] from ODOMETRY over loopback UDP in
 
 from __future__ import annotations
 
-import copy
 import math
 import random
-import tomllib
 
 import numpy as np
 import pytest
@@ -19,20 +17,14 @@ from gateway.config import parse_config
 from gateway.safety import State
 from uvms_fmu.errors import ConfigError
 
-from test_gateway_loop import EXAMPLE, Rig, arm, dialect, gateway_fmu  # noqa: F401  (fixtures)
-
-BASE = tomllib.loads(EXAMPLE.read_text())
+from gateway_rig import Rig, example_dict
 
 
 def with_inputs(sources: dict[str, str], fmu_path=None):
-    d = copy.deepcopy(BASE)
-    if fmu_path is not None:
-        d["fmu"]["path"] = str(fmu_path)
+    d = example_dict(fmu_path)
     ins = [i for i in d["inputs"] if i["fmu"] not in sources]
     ins += [{"fmu": k, "source": v, "timeout": 0.2} for k, v in sources.items()]
     d["inputs"] = ins
-    d["rates"]["status_hz"] = 10
-    d["safety"]["esc_timeout"] = 0.3
     return parse_config(d, "odo.toml")
 
 
@@ -140,14 +132,14 @@ class OdoRig(Rig):
             *self.vel, 0.0, 0.0, 0.0, [math.nan] * 21, [math.nan] * 21))
 
 
-def test_odometry_feeds_body_velocity_and_attitude(gateway_fmu, dialect):
+def test_odometry_feeds_body_velocity_and_attitude(fmu, dialect):
     cfg = with_inputs({"nu[1]": "ODOMETRY.vx", "nu[2]": "ODOMETRY.vy", "nu[3]": "ODOMETRY.vz",
                        "eta[4]": "ODOMETRY.roll", "eta[5]": "ODOMETRY.pitch", "eta[6]": "ODOMETRY.yaw"},
-                      gateway_fmu)
+                      fmu)
     r = OdoRig(cfg, dialect)
     try:
         r.gw.configure()
-        arm(r)
+        r.arm()
         r.cycle()
         gw = r.gw
         f32 = lambda x: float(np.float32(x))  # noqa: E731  (MAVLink floats)

@@ -1,12 +1,11 @@
 """MAVLink outputs of the gateway: JOINT_COMMAND with the FMU's joint torques every cycle (zeros
 unless armed), and the optional SET_ATTITUDE_TARGET of the set point. Real FMU, pymavlink over
-loopback UDP, python-can virtual bus (tests/test_gateway_loop.py's Rig)."""
+loopback UDP, python-can virtual bus (tests/gateway_rig.py's Rig)."""
 
 from __future__ import annotations
 
 import copy
 import math
-import time
 import tomllib
 
 import numpy as np
@@ -19,7 +18,7 @@ from gateway.fmu_host import FmuHost
 from gateway.safety import State
 from uvms_fmu.errors import ConfigError
 
-from test_gateway_loop import EXAMPLE, Rig, arm, dialect, gateway_fmu  # noqa: F401  (fixtures)
+from gateway_rig import EXAMPLE, Rig, drain, example_dict
 
 BASE = tomllib.loads(EXAMPLE.read_text())
 ARM_SYS, ARM_COMP = 2, 154
@@ -31,46 +30,34 @@ def f32(x):
 
 
 def make_config(fmu_path, **extra):
-    d = copy.deepcopy(BASE)
-    d["fmu"]["path"] = str(fmu_path)
-    d["rates"]["status_hz"] = 10
-    d["safety"]["esc_timeout"] = 0.3
+    d = example_dict(fmu_path)
     d.update(copy.deepcopy(extra))
     return parse_config(d, "out.toml")
 
 
-def drain(conn, kind):
-    time.sleep(0.002)
-    out = []
-    while (m := conn.recv_msg()) is not None:
-        if m.get_type() == kind:
-            out.append(m)
-    return out
-
-
-def test_joint_command_config_errors(gateway_fmu):
+def test_joint_command_config_errors(fmu):
     for value, actual in [([], "[]"), (["tau_q[1]", "tau_q[1]"], "tau_q[1]"), (["tau"], "'tau'"),
                           ([f"tau_q[{k}]" for k in range(1, 10)], "tau_q[9]")]:
         with pytest.raises(ConfigError) as ei:
-            make_config(gateway_fmu, joint_command={"outputs": value, "target_system": 2})
+            make_config(fmu, joint_command={"outputs": value, "target_system": 2})
         assert ei.value.field == "joint_command.outputs" and actual in str(ei.value)
     with pytest.raises(ConfigError) as ei:
-        make_config(gateway_fmu, joint_command={"outputs": TAU})
+        make_config(fmu, joint_command={"outputs": TAU})
     assert ei.value.field == "joint_command.target_system"
     with pytest.raises(ConfigError) as ei:
-        make_config(gateway_fmu, attitude_target={"target_system": 0})
+        make_config(fmu, attitude_target={"target_system": 0})
     assert ei.value.field == "attitude_target.target_system"
     # names the FMU does not have as outputs: at configure time
     for bad in (["tau_q[5]"], ["eta[1]"]):
-        cfg = make_config(gateway_fmu, joint_command={"outputs": bad, "target_system": 2})
+        cfg = make_config(fmu, joint_command={"outputs": bad, "target_system": 2})
         with pytest.raises(ConfigError) as ei:
             FmuHost(cfg).load()
         assert ei.value.field == "joint_command.outputs[0]", str(ei.value)
 
 
-def test_joint_command_every_cycle_zero_unless_armed(gateway_fmu, dialect):
-    cfg = make_config(gateway_fmu, joint_command={"outputs": TAU, "target_system": ARM_SYS,
-                                                  "target_component": ARM_COMP})
+def test_joint_command_every_cycle_zero_unless_armed(fmu, dialect):
+    cfg = make_config(fmu, joint_command={"outputs": TAU, "target_system": ARM_SYS,
+                                          "target_component": ARM_COMP})
     r = Rig(cfg, dialect)
     try:
         gw = r.gw
@@ -83,7 +70,7 @@ def test_joint_command_every_cycle_zero_unless_armed(gateway_fmu, dialect):
             c = gm.read_joint_command(m)
             assert (c.target_system, c.target_component, c.mode) == (ARM_SYS, ARM_COMP, gm.MODE_TORQUE)
             assert c.value == (0.0, 0.0, 0.0, 0.0) and m.get_srcSystem() == 1
-        arm(r)
+        r.arm()
         drain(r.gcs, "JOINT_COMMAND")
         for _ in range(10):
             r.cycle()
@@ -102,7 +89,7 @@ def test_joint_command_every_cycle_zero_unless_armed(gateway_fmu, dialect):
         # disarm and shutdown send zeros too
         r.send_attitude = True
         r.cycle()
-        r.command(r.gcs, True)
+        r.command(True)
         r.cycle()
         assert gw.state is State.ARMED
         gw.deactivate()
@@ -111,18 +98,18 @@ def test_joint_command_every_cycle_zero_unless_armed(gateway_fmu, dialect):
         r.close()
 
 
-def test_attitude_target_carries_the_set_point(gateway_fmu, dialect):
+def test_attitude_target_carries_the_set_point(fmu, dialect):
     d = copy.deepcopy(BASE["fmu"])
-    cfg = make_config(gateway_fmu, attitude_target={"target_system": 1, "target_component": 1},
-                      fmu={**d, "path": str(gateway_fmu), "inputs": {"xi_d[3]": 0.5, "xi_d[6]": 0.7,
-                                                                     "xi_d[4]": 0.05}})
+    cfg = make_config(fmu, attitude_target={"target_system": 1, "target_component": 1},
+                      fmu={**d, "path": str(fmu), "inputs": {"xi_d[3]": 0.5, "xi_d[6]": 0.7,
+                                                             "xi_d[4]": 0.05}})
     r = Rig(cfg, dialect)
     try:
         r.gw.configure()
         for _ in range(3):
             r.cycle()
         assert drain(r.gcs, "SET_ATTITUDE_TARGET") == []  # disarmed: no target
-        arm(r)
+        r.arm()
         for _ in range(3):
             r.cycle()
         got = drain(r.gcs, "SET_ATTITUDE_TARGET")

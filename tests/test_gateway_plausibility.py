@@ -12,7 +12,7 @@ import pytest
 
 from gateway.config import DEFAULT_RANGES, load_config
 from gateway.safety import State
-from gateway_rig import Rig, write_config
+from gateway_rig import MovingRig, drain, sensor_messages, write_config
 from uvms_fmu.errors import ConfigError
 
 
@@ -35,9 +35,10 @@ def test_ranges_in_the_config(tmp_path, fmu):
 
 
 def test_an_absurd_pitch_is_rejected_and_the_gateway_stays_armed(tmp_path, fmu, dialect):
-    rig = Rig(write_config(tmp_path, fmu), dialect)
+    rig = MovingRig(write_config(tmp_path, fmu), dialect)
     try:
-        rig.configure_and_arm(5)
+        rig.gw.configure()
+        rig.arm(5, check=False)
         assert rig.gw.state is State.ARMED
         before = rig.gw.stats["sensor_rejected"]
         rig.gcs.mav.send(dialect.MAVLink_attitude_message(int(rig.now * 1000), 0.0, 1e17, 0.1, 0, 0, 0))
@@ -51,9 +52,10 @@ def test_an_absurd_pitch_is_rejected_and_the_gateway_stays_armed(tmp_path, fmu, 
 
 
 def test_a_failed_fmu_is_reloaded_at_disarm_and_can_be_armed_again(tmp_path, fmu, dialect):
-    rig = Rig(write_config(tmp_path, fmu), dialect)
+    rig = MovingRig(write_config(tmp_path, fmu), dialect)
     try:
-        rig.configure_and_arm()
+        rig.gw.configure()
+        rig.arm(check=False)
         assert rig.gw.state is State.ARMED
         # a value past the bus checks (set directly): the FMU itself refuses the step
         rig.gw.values["eta[5]"] = math.radians(89.5)
@@ -125,26 +127,13 @@ def test_a_stalled_motor_is_failed_and_reallocated(tmp_path, fmu, dialect):
     """esc.Status keeps coming from one ESC (the most loaded one) but reports rpm 0 from t = 0.3 s:
     after stall_timeout its thruster is failed, commanded 0, and thruster_enabled tells the FMU to
     re-allocate; the gateway stays armed. (The rig has no plant: the commands drift slowly.)"""
-    import can
-
-    from gateway import dronecan as dc
-    from gateway_rig import ESC_NODE
-
     cfg = _config_with(tmp_path, fmu, "esc_timeout = 0.3", "esc_timeout = 0.3\nstall_timeout = 0.2\nstall_command = 0.05")
-    rig = Rig(cfg, dialect)
-    tid, victim = [0], []
-
-    def status():
-        for i in range(8):
-            rpm = 0 if (victim and i == victim[0] and rig.now >= 0.3) else 1500
-            s = dc.EscStatus(0, 16.0, 1.0, 300.0, rpm, 10, i)
-            for can_id, data in dc.encode_esc_status(s, source_node_id=ESC_NODE, transfer_id=tid[0]):
-                rig.esc_bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=True))
-            tid[0] = dc.next_transfer_id(tid[0])
-
-    rig.esc_status = status
+    rig = MovingRig(cfg, dialect)
+    victim = []
+    rig.rpm = lambda i: 0 if (victim and i == victim[0] and rig.now >= 0.3) else 1500
     try:
-        rig.configure_and_arm(10)
+        rig.gw.configure()
+        rig.arm(10, check=False)
         assert rig.gw.state is State.ARMED and not rig.gw.failed_escs
         victim.append(max(range(8), key=lambda i: abs(rig.gw.commands[i])))
         assert abs(rig.gw.commands[victim[0]]) > 0.15
@@ -168,10 +157,8 @@ def test_a_frozen_stream_puts_the_gateway_in_failsafe(tmp_path, fmu, dialect):
     """From t = 0.5 s the ATTITUDE stream keeps coming (time stamps count on) with the values of its
     last sample; the other streams stay live. The heading (it moves in the rig) is checked for
     freezing: failsafe, zero thrust, the reason named, within freeze_timeout + a cycle."""
-    from gateway_rig import sensor_messages
-
     cfg = _config_with(tmp_path, fmu, 'source = "ATTITUDE.yaw"', 'source = "ATTITUDE.yaw"\nfreeze_timeout = 0.15')
-    rig = Rig(cfg, dialect)
+    rig = MovingRig(cfg, dialect)
     frozen = []
 
     def sensors():
@@ -184,7 +171,8 @@ def test_a_frozen_stream_puts_the_gateway_in_failsafe(tmp_path, fmu, dialect):
 
     rig.sensors = sensors
     try:
-        rig.configure_and_arm(0)
+        rig.gw.configure()
+        rig.arm(0, check=False)
         while rig.now < 0.5:
             rig.cycle()
         assert rig.gw.state is State.ARMED
@@ -203,28 +191,22 @@ def test_joint_command_at_its_own_rate_and_zeros_at_once(tmp_path, fmu, dialect)
     the zeros of a disarm go out in the cycle of the disarm, not at the next tick."""
     cfg = _config_with(tmp_path, fmu, "target_component = 0        # 0: every component of target_system",
                        "target_component = 0\nrate_hz = 20.0")
-    rig = Rig(cfg, dialect)
-
-    def joint_commands():
-        out = []
-        while (m := rig.gcs.recv_match(type="JOINT_COMMAND", blocking=False)) is not None:
-            out.append(m)
-        return out
-
+    rig = MovingRig(cfg, dialect)
     try:
-        rig.configure_and_arm()
-        joint_commands()
+        rig.gw.configure()
+        rig.arm(check=False)
+        drain(rig.gcs, "JOINT_COMMAND")
         for _ in range(50):
             rig.cycle()
         time.sleep(0.02)
-        got = joint_commands()
+        got = drain(rig.gcs, "JOINT_COMMAND")
         assert rig.gw.state is State.ARMED and 9 <= len(got) <= 11
         assert any(any(v != 0.0 for v in m.value[:4]) for m in got)
         rig.cycle()
         rig.command(False)
         rig.cycle()
         time.sleep(0.02)
-        last = joint_commands()
+        last = drain(rig.gcs, "JOINT_COMMAND")
         assert last and all(v == 0.0 for v in last[-1].value[:4])
     finally:
         rig.close()

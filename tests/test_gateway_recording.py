@@ -20,7 +20,7 @@ from gateway.config import load_config
 from gateway.recording import (Recorder, RecordingError, mavlink_frame_length, read_recording,
                                split_tlog, tlog_messages)
 from gateway.replay import raw_commands, replay
-from gateway_rig import GCS, Rig, sensor_messages, write_config
+from gateway_rig import GCS, MovingRig, sensor_messages, write_config
 from uvms_fmu.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,7 +83,7 @@ def test_sigkill_loses_at_most_the_last_cycle(tmp_path, fmu, dialect):
 
 
 def test_asc_recording_and_pymavlink_tlog_reader(tmp_path, fmu, dialect):
-    rig = Rig(write_config(tmp_path, fmu), dialect)
+    rig = MovingRig(write_config(tmp_path, fmu), dialect)
     try:
         rig.gw.configure()
         rec = Recorder.for_gateway(tmp_path / "rec", "asc", rig.config, rig.config_path)
@@ -95,7 +95,7 @@ def test_asc_recording_and_pymavlink_tlog_reader(tmp_path, fmu, dialect):
     path = tmp_path / "rec"
     assert (path / "can.asc").read_text().startswith("date ")
     r = read_recording(path)
-    assert [c for cyc in r.cycles for c in raw_commands(cyc.can_tx)] == rig.bus_raw_commands
+    assert [c for cyc in r.cycles for c in raw_commands(cyc.can_tx)] == [tuple(c) for c in rig.raw_commands]
     rx = [m for cyc in r.cycles for m in cyc.can_rx]
     assert rx and all(m.is_rx for m in rx) and not any(m.is_rx for cyc in r.cycles for m in cyc.can_tx)
     # pymavlink's own tlog reader (mavlogfile), given our dialect, reads every entry we wrote
@@ -113,7 +113,7 @@ def test_asc_recording_and_pymavlink_tlog_reader(tmp_path, fmu, dialect):
 
 
 def test_a_failing_recorder_stops_recording_not_the_loop(tmp_path, fmu, dialect, caplog):
-    rig = Rig(write_config(tmp_path, fmu), dialect)
+    rig = MovingRig(write_config(tmp_path, fmu), dialect)
     try:
         rig.gw.configure()
         rec = Recorder.for_gateway(tmp_path / "rec", "log", rig.config, rig.config_path)
@@ -124,7 +124,7 @@ def test_a_failing_recorder_stops_recording_not_the_loop(tmp_path, fmu, dialect,
         for _ in range(5):
             rig.cycle()
         assert rec.failed and "tlog" in rec.failed
-        assert rig.gw.stats["cycles"] == 8 and len(rig.bus_raw_commands) == 8
+        assert rig.gw.stats["cycles"] == 8 and len(rig.raw_commands) == 8
         assert any("recording" in r.message and "stopped" in r.message for r in caplog.records)
     finally:
         rig.close()

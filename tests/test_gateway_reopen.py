@@ -18,7 +18,7 @@ import pytest
 from gateway.busio import ReopenConfig, ResilientBus, backoff_delay, parse_reopen
 from gateway.config import load_config
 from gateway.loop import Gateway
-from gateway_rig import Rig, write_config
+from gateway_rig import MovingRig, write_config
 from uvms_fmu.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,7 +70,7 @@ def test_virtual_bus_shut_down_under_the_gateway_is_reopened(tmp_path, fmu, dial
     cfg_path = write_config(tmp_path, fmu)
     reopen = ReopenConfig(True, 0.02, 0.08, 2.0)
     bus = ResilientBus(open_bus, reopen, name="CAN test", clock=lambda: rig_box["rig"].now)
-    rig = Rig(cfg_path, dialect, gw_bus=bus)
+    rig = MovingRig(cfg_path, dialect, gw_bus=bus)
     rig_box["rig"] = rig
     rig.esc_bus.shutdown()
     rig.esc_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
@@ -79,7 +79,7 @@ def test_virtual_bus_shut_down_under_the_gateway_is_reopened(tmp_path, fmu, dial
         gw.configure()
         for _ in range(6):
             rig.cycle()
-        assert gw.stats["esc_status"] > 0 and len(rig.bus_raw_commands) == 6
+        assert gw.stats["esc_status"] > 0 and len(rig.raw_commands) == 6
         # the bus goes away and does not come back at once
         available["ok"] = False
         bus.bus.shutdown()
@@ -89,7 +89,7 @@ def test_virtual_bus_shut_down_under_the_gateway_is_reopened(tmp_path, fmu, dial
             rig.cycle()  # never raises
         assert bus.outages == 1 and not bus.is_up and bus.errors == 1
         assert gw.stats["can_errors"] > errors_before  # counted by the gateway too (frames not sent)
-        assert bus.dropped > 0 and len(rig.bus_raw_commands) == 6
+        assert bus.dropped > 0 and len(rig.raw_commands) == 6
         gaps = [round(b - a, 6) for a, b in zip([t_down] + attempts[1:], attempts[1:])]
         expected = [backoff_delay(reopen, n) for n in range(len(gaps))]
         assert len(gaps) >= 4
@@ -104,7 +104,7 @@ def test_virtual_bus_shut_down_under_the_gateway_is_reopened(tmp_path, fmu, dial
         for _ in range(12):
             rig.cycle()
         assert bus.is_up and bus.reopens == 1 and len(opened) == 2
-        assert len(rig.bus_raw_commands) > 6 and gw.stats["esc_status"] > status_before
+        assert len(rig.raw_commands) > 6 and gw.stats["esc_status"] > status_before
         msgs = [r.getMessage() for r in caplog.records if r.name == "uvms.gateway.bus"]
         assert any("bus down" in m for m in msgs) and any("reopened" in m for m in msgs)
     finally:

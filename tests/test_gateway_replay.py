@@ -13,7 +13,7 @@ import pytest
 from gateway import mavlink as gm
 from gateway.recording import CYCLES_FILE, TLOG_FILE, Recorder, read_cycles, read_recording, split_tlog
 from gateway.replay import compare_can, raw_commands, replay
-from gateway_rig import Rig, write_config
+from gateway_rig import MovingRig, write_config
 from uvms_fmu.cli import main
 from uvms_fmu.errors import UVMSError
 
@@ -22,7 +22,7 @@ from uvms_fmu.errors import UVMSError
 def recorded(tmp_path_factory, fmu, dialect):
     """One recorded run: (recording dir, what the ESC side of the bus saw)."""
     tmp = tmp_path_factory.mktemp("replay")
-    rig = Rig(write_config(tmp, fmu), dialect)
+    rig = MovingRig(write_config(tmp, fmu), dialect)
     rec = None
     try:
         rig.gw.configure()
@@ -34,7 +34,7 @@ def recorded(tmp_path_factory, fmu, dialect):
         rig.close()
         if rec is not None:
             rec.close()
-    return tmp / "rec", rig.bus_raw_commands
+    return tmp / "rec", [tuple(c) for c in rig.raw_commands]
 
 
 def test_a_recorded_run_replays_bit_for_bit(recorded, capsys):
@@ -125,7 +125,7 @@ def test_a_signed_run_replays_and_the_key_is_not_recorded(tmp_path, fmu, dialect
                                         f'gcs_system_ids = [255]\nsigning = {{ key = "{key.hex()}" }}')
     assert "signing = {" in text
     cfg_path.write_text(text)
-    rig = Rig(cfg_path, dialect)
+    rig = MovingRig(cfg_path, dialect)
     rec = None
     try:
         rig.gw.configure()

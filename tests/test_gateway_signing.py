@@ -5,29 +5,23 @@ claiming the ground station's system id: with signing on only the signed one arm
 
 from __future__ import annotations
 
-import copy
 import time
-import tomllib
 
 import pytest
 
 from gateway import mavlink as gm
 from gateway.config import parse_config
-from gateway.safety import MAV_CMD_COMPONENT_ARM_DISARM, State
+from gateway.safety import State
 from uvms_fmu.errors import ConfigError
 
-from test_gateway_loop import EXAMPLE, GCS, Rig, dialect, gateway_fmu  # noqa: F401  (fixtures)
+from gateway_rig import GCS, Rig, drain, example_dict
 
-BASE = tomllib.loads(EXAMPLE.read_text())
 KEY = bytes(range(100, 132))
 WRONG = bytes(range(1, 33))
 
 
 def make_config(fmu_path, signing=None):
-    d = copy.deepcopy(BASE)
-    d["fmu"]["path"] = str(fmu_path)
-    d["rates"]["status_hz"] = 10
-    d["safety"]["esc_timeout"] = 0.3
+    d = example_dict(fmu_path)
     d["planner"] = {"mode": "vehicle", "duration": 1.0}
     if signing is not None:
         d["mavlink"]["signing"] = signing
@@ -35,8 +29,8 @@ def make_config(fmu_path, signing=None):
 
 
 # --------------------------------------------------------------------------- configuration
-def test_key_from_hex_or_file(gateway_fmu, tmp_path):
-    c = make_config(gateway_fmu, {"key": KEY.hex()})
+def test_key_from_hex_or_file(fmu, tmp_path):
+    c = make_config(fmu, {"key": KEY.hex()})
     assert c.mavlink.signing.key == KEY and c.mavlink.signing.link_id == 0
     assert not c.mavlink.signing.unsigned_sensors
     assert KEY.hex() not in repr(c)  # the key is never printed
@@ -45,7 +39,7 @@ def test_key_from_hex_or_file(gateway_fmu, tmp_path):
     hexf = tmp_path / "hex.key"
     hexf.write_text(KEY.hex().upper() + "\n")
     for f in (raw, hexf):
-        assert make_config(gateway_fmu, {"key_file": str(f), "link_id": 3}).mavlink.signing.key == KEY
+        assert make_config(fmu, {"key_file": str(f), "link_id": 3}).mavlink.signing.key == KEY
     short = tmp_path / "short.key"
     short.write_bytes(KEY[:31])
     secret = "zz" + KEY.hex()[2:]
@@ -59,7 +53,7 @@ def test_key_from_hex_or_file(gateway_fmu, tmp_path):
                                  ({"key": KEY.hex(), "link_id": 256}, "mavlink.signing.link_id", "256"),
                                  ({"key": KEY.hex(), "extra": 1}, "mavlink.signing.extra", "unknown")]:
         with pytest.raises(ConfigError) as ei:
-            make_config(gateway_fmu, signing)
+            make_config(fmu, signing)
         assert ei.value.field == field and text in str(ei.value), str(ei.value)
         assert secret not in str(ei.value) and KEY.hex() not in str(ei.value)
 
@@ -79,34 +73,29 @@ class Senders:
         self.unsigned.close()
         self.wrong.close()
 
-    def arm(self, conn):
-        conn.mav.send(self.rig.dialect.MAVLink_command_long_message(
-            1, 1, MAV_CMD_COMPONENT_ARM_DISARM, 0, 1.0, 0, 0, 0, 0, 0, 0))
-        time.sleep(0.002)
-
     def goal(self, conn, x):
         conn.mav.send(self.rig.dialect.MAVLink_set_position_target_local_ned_message(
             0, 1, 1, 1, 0, x, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0.0, 0))
         time.sleep(0.002)
 
 
-def rig_with(gateway_fmu, dialect, signing, gcs_signed):
-    r = Rig(make_config(gateway_fmu, signing), dialect)
+def rig_with(fmu, dialect, signing, gcs_signed):
+    r = Rig(make_config(fmu, signing), dialect)
     if gcs_signed:
         gm.enable_signing(r.gcs.mav, KEY)
     r.gw.configure()
     return r, Senders(r, dialect)
 
 
-def test_signing_on_only_the_signed_ground_station_commands(gateway_fmu, dialect):
-    r, s = rig_with(gateway_fmu, dialect, {"key": KEY.hex()}, gcs_signed=True)
+def test_signing_on_only_the_signed_ground_station_commands(fmu, dialect):
+    r, s = rig_with(fmu, dialect, {"key": KEY.hex()}, gcs_signed=True)
     try:
         gw = r.gw
         for _ in range(3):
             r.cycle()
         assert gw.values["eta[4]"] == pytest.approx(0.01)  # signed sensors are read
         for conn in (s.unsigned, s.wrong):
-            s.arm(conn)
+            r.command(True, conn)
             s.goal(conn, 2.0)
             r.cycle()
             assert gw.state is State.DISARMED
@@ -121,15 +110,15 @@ def test_signing_on_only_the_signed_ground_station_commands(gateway_fmu, dialect
         assert gw.values["eta[4]"] == before and gw.stats["signing_rejected_other"] >= 1
         # a correct signature from a system that is not a ground station does not command either
         gm.enable_signing(r.rogue.mav, KEY)
-        r.command(r.rogue, True)
+        r.command(True, r.rogue)
         s.goal(r.rogue, 2.0)
         r.cycle()
         assert gw.state is State.DISARMED and gw.stats["arm_denied"] == 1 and gw.stats["goal_denied"] == 1
         # the signed ground station
-        r.command(r.gcs, True)
+        r.command(True)
         r.cycle()
         assert gw.state is State.ARMED
-        acks = [m for m in _drain(r.gcs) if m.get_type() == "COMMAND_ACK"]
+        acks = drain(r.gcs, "COMMAND_ACK")
         assert acks and acks[-1].result == 0 and acks[-1].get_signed()  # we sign what we send
         s.goal(r.gcs, 1.5)
         r.cycle()
@@ -140,14 +129,14 @@ def test_signing_on_only_the_signed_ground_station_commands(gateway_fmu, dialect
         r.close()
 
 
-def test_unsigned_sensors_accepted_when_configured(gateway_fmu, dialect):
-    r, s = rig_with(gateway_fmu, dialect, {"key": KEY.hex(), "unsigned_sensors": True}, gcs_signed=False)
+def test_unsigned_sensors_accepted_when_configured(fmu, dialect):
+    r, s = rig_with(fmu, dialect, {"key": KEY.hex(), "unsigned_sensors": True}, gcs_signed=False)
     try:
         gw = r.gw
         for _ in range(3):
             r.cycle()  # the sensors come unsigned from r.gcs
         assert gw.values["eta[4]"] == pytest.approx(0.01) and gw.stats["sensor_rejected"] == 0
-        r.command(r.gcs, True)  # but its unsigned arm is not obeyed
+        r.command(True)  # but its unsigned arm is not obeyed
         s.goal(s.unsigned, 1.0)
         r.cycle()
         assert gw.state is State.DISARMED
@@ -157,13 +146,13 @@ def test_unsigned_sensors_accepted_when_configured(gateway_fmu, dialect):
         r.close()
 
 
-def test_signing_off_accepts_the_same_messages(gateway_fmu, dialect):
-    r, s = rig_with(gateway_fmu, dialect, None, gcs_signed=False)
+def test_signing_off_accepts_the_same_messages(fmu, dialect):
+    r, s = rig_with(fmu, dialect, None, gcs_signed=False)
     try:
         gw = r.gw
         for _ in range(3):
             r.cycle()
-        s.arm(s.unsigned)
+        r.command(True, s.unsigned)
         r.cycle()
         assert gw.state is State.ARMED
         s.goal(s.unsigned, 1.0)
@@ -175,11 +164,3 @@ def test_signing_off_accepts_the_same_messages(gateway_fmu, dialect):
     finally:
         s.close()
         r.close()
-
-
-def _drain(conn):
-    time.sleep(0.002)
-    out = []
-    while (m := conn.recv_msg()) is not None:
-        out.append(m)
-    return out

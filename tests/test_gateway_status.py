@@ -18,7 +18,7 @@ import pytest
 from gateway import mavlink as gm
 from gateway.status import (LoopMonitor, OperatorView, StatusLine, error_kind, format_status,
                             percentile, status_fields)
-from gateway_rig import Rig, write_config
+from gateway_rig import MovingRig, write_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,7 +78,7 @@ def test_status_line_in_place_on_a_terminal_and_plain_otherwise():
 
 def test_event_log_transitions_and_rate_limited_errors(tmp_path, fmu, dialect, caplog):
     caplog.set_level(logging.INFO, logger="uvms.gateway")
-    rig = Rig(write_config(tmp_path, fmu), dialect)
+    rig = MovingRig(write_config(tmp_path, fmu), dialect)
     try:
         gw = rig.gw
         gw.configure()

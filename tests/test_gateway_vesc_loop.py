@@ -4,7 +4,6 @@ emulated VESCs sending STATUS (the frames decoded here by hand with struct, not 
 
 from __future__ import annotations
 
-import copy
 import struct
 import tomllib
 
@@ -16,7 +15,7 @@ from gateway.safety import State
 from uvms_fmu.errors import ConfigError
 
 from test_gateway_config import mutate
-from test_gateway_loop import EXAMPLE, Rig, arm, dialect, gateway_fmu  # noqa: F401  (fixtures)
+from gateway_rig import EXAMPLE, Rig, example_dict
 
 BASE = tomllib.loads(EXAMPLE.read_text())
 IDS = [23, 24, 25, 26, 27, 28, 29, 30]  # VESC controller id of thruster 1..8
@@ -24,10 +23,7 @@ MAX_CURRENT, MAX_ERPM = 51.0, 20000.0
 
 
 def make_dict(fmu_path="x.fmu", command="current"):
-    d = copy.deepcopy(BASE)
-    d["fmu"]["path"] = str(fmu_path)
-    d["rates"]["status_hz"] = 10
-    d["safety"]["esc_timeout"] = 0.3
+    d = example_dict(fmu_path)
     d["can"]["esc_protocol"] = "vesc"
     d["vesc"] = {"command": command, "max_current": MAX_CURRENT, "max_erpm": MAX_ERPM}
     for o, cid in zip(d["outputs"], IDS):
@@ -86,8 +82,8 @@ class VescRig(Rig):
 
 
 @pytest.mark.parametrize("command", ["current", "rpm"])
-def test_full_loop_on_the_virtual_bus(gateway_fmu, dialect, command):
-    cfg = parse_config(make_dict(gateway_fmu, command), "v.toml")
+def test_full_loop_on_the_virtual_bus(fmu, dialect, command):
+    cfg = parse_config(make_dict(fmu, command), "v.toml")
     r = VescRig(cfg, dialect)
     # the wire value, in the firmware's arithmetic: (int32_t)(current * 1000.0), (int32_t)erpm
     want_cmd, wire = ((vesc.SET_CURRENT, lambda c: int(c * MAX_CURRENT * 1000.0)) if command == "current"
@@ -100,7 +96,7 @@ def test_full_loop_on_the_virtual_bus(gateway_fmu, dialect, command):
         # disarmed: one zero command per VESC per cycle, nothing else (no DroneCAN NodeStatus)
         assert len(r.raw_commands) == 3
         assert all(f == {cid: (want_cmd, 0) for cid in IDS} for f in r.raw_commands)
-        arm(r)
+        r.arm()
         for _ in range(30):
             r.cycle()
         frames = r.raw_commands[-1]
