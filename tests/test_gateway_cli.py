@@ -6,7 +6,6 @@ import socket
 from pathlib import Path
 
 import can
-import pytest
 
 from gateway import dronecan as dc
 from uvms_fmu.cli import main
