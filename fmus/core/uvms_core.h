@@ -41,21 +41,6 @@
 #endif
 #endif
 
-/* 0 if x[0..n) are all finite, else NaN (or, if the sum overflows, also NaN: the detailed check
- * that follows a nonzero probe then finds nothing); one add per value. For the hot paths' input
- * and output checks, the core's and the FMI glue's (fmus/src/fmu_common.c). */
-static inline double uvms_finite_probe(const double *x, int n)
-{
-    double s0 = 0.0, s1 = 0.0;
-    int i = 0;
-    for (; i + 1 < n; i += 2) {
-        s0 += x[i];
-        s1 += x[i + 1];
-    }
-    if (i < n) s0 += x[i];
-    return (s0 + s1) * 0.0;
-}
-
 #define UVMS_MAX_JOINTS 8
 #define UVMS_MAX_N (6 + UVMS_MAX_JOINTS)
 #define UVMS_MAX_THRUSTERS 12

@@ -40,7 +40,19 @@ static inline double uvms_clip(double x, double lo, double hi) /* np.clip: min(m
     double v = (x < lo) ? lo : x;
     return (v > hi) ? hi : v;
 }
-/* (uvms_finite_probe: uvms_core.h, shared with the FMI glue's doStep checks) */
+/* 0 if x[0..n) are all finite, else NaN (or, if the sum overflows, also NaN: the detailed check
+ * (uvms_check_finite) that follows a nonzero probe then finds nothing); one add per value */
+static inline double uvms_finite_probe(const double *x, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i = 0;
+    for (; i + 1 < n; i += 2) {
+        s0 += x[i];
+        s1 += x[i + 1];
+    }
+    if (i < n) s0 += x[i];
+    return (s0 + s1) * 0.0;
+}
 
 /* ------------------------------------------------------------------ linalg.c */
 /* LU with partial pivoting in place (stride UVMS_MAX_N), as LAPACK dgetrf */

@@ -205,10 +205,10 @@ static FmuStatus check_parameters(FmuInstance *inst)
     return FMU_OK;
 }
 
-/* 0 if every double at the n offsets is finite, else NaN: one add per value in two sums, as
- * uvms_finite_probe (one flat pass over the generated offsets: the Real inputs and outputs are many
- * short runs, e.g. q[0..m) of q[UVMS_MAX_JOINTS], where a probe per run costs more in loop set-up
- * than in adds) */
+/* 0 if every double at the n offsets is finite, else NaN: one add per value in two sums, as the
+ * core's uvms_finite_probe (uvms_internal.h) does over an array; one flat pass over the generated
+ * offsets (the Real inputs and outputs are many short runs, e.g. q[0..m) of q[UVMS_MAX_JOINTS],
+ * where a probe per run costs more in loop set-up than in adds) */
 static double offsets_probe(const char *base, const size_t *off, unsigned n)
 {
     double s0 = 0.0, s1 = 0.0;
