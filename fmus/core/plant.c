@@ -994,15 +994,21 @@ static void angles_of(const double *rpy, const double *q, int m, angles_sc *t)
  * difference, within half an ulp of the step the stage took). One sin_cos for each angle
  * per RK4 step instead of four; larger steps of an angle call cos and sin themselves. */
 #define UVMS_SMALL_ANGLE 0.015625
+/* *c, *s = cos and sin of a0 + d from c0, s0 = cos a0, sin a0, for |d| <= UVMS_SMALL_ANGLE */
+static inline void angle_add_small(double c0, double s0, double d, double *c, double *s)
+{
+    double d2 = d * d;
+    double sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)));
+    double cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))));
+    *c = c0 * cd - s0 * sd;
+    *s = s0 * cd + c0 * sd;
+}
+
 static inline void angle_near(double c0, double s0, double a0, double a, double *c, double *s)
 {
     double d = a - a0;
     if (fabs(d) <= UVMS_SMALL_ANGLE) {
-        double d2 = d * d;
-        double sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)));
-        double cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))));
-        *c = c0 * cd - s0 * sd;
-        *s = s0 * cd + c0 * sd;
+        angle_add_small(c0, s0, d, c, s);
     } else {
         *c = cos(a);
         *s = sin(a);
@@ -1022,13 +1028,7 @@ static void angles_near(const angles_sc *t0, const double *a0, const double *a, 
             angle_near(t0->c[i + 1], t0->s[i + 1], a0[i + 1], a[i + 1], &t->c[i + 1], &t->s[i + 1]);
             continue;
         }
-        for (int l = 0; l < 2; l++) {
-            double dl = d[l], d2 = dl * dl, c0 = t0->c[i + l], s0 = t0->s[i + l];
-            double sd = dl + dl * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)));
-            double cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))));
-            t->c[i + l] = c0 * cd - s0 * sd;
-            t->s[i + l] = s0 * cd + c0 * sd;
-        }
+        for (int l = 0; l < 2; l++) angle_add_small(t0->c[i + l], t0->s[i + l], d[l], &t->c[i + l], &t->s[i + l]);
     }
     if (i < n) angle_near(t0->c[i], t0->s[i], a0[i], a[i], &t->c[i], &t->s[i]);
 }
