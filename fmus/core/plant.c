@@ -152,9 +152,9 @@ void uvms_plant_consts_build(const uvms_params *p, const uvms_chain *ch, uvms_pl
     uvms_curve_slopes(p, k->slope);
     memset(k->lp, 0, sizeof k->lp);
     memset(k->rn2, 0, sizeof k->rn2);
-    for (int j = 0; 2 * j + 2 <= m; j++) { /* the pairs of links, side by side */
+    for (int j = 0; 2 * j + 1 <= m; j++) { /* the pairs of links, side by side (link m + 1: zeros) */
         uvms_link_pair *lp = &k->lp[j];
-        for (int l = 0; l < 2; l++) {
+        for (int l = 0; l < 2 && 2 * j + 1 + l <= m; l++) {
             const int b = 2 * j + 1 + l;
             lp->m[l] = k->lm[b];
             lp->b1[l] = k->rb[b][0];
@@ -215,7 +215,7 @@ static inline void vrbi_vec(const vrbi *I, const double x[6], double y[6])
 }
 
 /* A link's inertia (mass m, first moment h, rotational inertia Ib at its origin, in its frame)
- * at the vehicle origin for the link frame at (R, p) (link_wrench, below): with a = R h (RBDA
+ * at the vehicle origin for the link frame at (R, p) (link_wrench2, below): with a = R h (RBDA
  * eq. 2.66, as rigidbody.c's rbi_add_transformed) h' = a + m p and
  *   Ib' = R Ib R^T - (p a^T + a p^T) + (2 a.p + m p.p) 1 - m p p^T
  *       = R Ib R^T - (p g^T + g p^T) + 2 (g.p) 1,  g = a + (m / 2) p  (equal up to rounding) */
@@ -250,127 +250,21 @@ static inline void add6(double a[6], const double b[6]) /* a += b */
     a[5] = a[5] + b[5];
 }
 
-/* Link b's inertia I_b at the vehicle origin (into *o, as above) and its wrench
- * f_b = I_b A + V x* (I_b V) - f_ext_b (into f), for the link's joint frame at (R, p) in the vehicle
- * frame, its velocity V and bias acceleration A side by side in AV[j] = {A[j], V[j]}; with hydro
- * the weight and buoyancy, - [kf down; (R rh + kf p) x down] (the body-frame wrench moved to the
- * vehicle origin), with damp PlantModel._link_drag, F on v_perp at the midpoint mid0 = p + R mid
- * (u0 = R u), - [F; mid0 x F]. One function, so that R, p and the inertia's ten values are loaded
- * once for all the products (I A and I V share the inertia's values and are taken together); past
- * the inertia (R Ib R^T from Ib's axes, below) every sum is the one of the separate helpers
- * (vrbi_vec, uvms_cross_force, uvms_mat3_vec, uvms_cross), in their order. */
-static inline void link_wrench(const uvms_plant_consts *restrict k, int b, const double (*restrict R)[3],
-                               const double *restrict p, const double (*restrict AV)[2], int hydro, int damp,
-                               const double *restrict down, const double *restrict nu_c, vrbi *restrict o,
-                               double *restrict f)
-{
-    const double R00 = R[0][0], R01 = R[0][1], R02 = R[0][2];
-    const double R10 = R[1][0], R11 = R[1][1], R12 = R[1][2];
-    const double R20 = R[2][0], R21 = R[2][1], R22 = R[2][2];
-    const double p0 = p[0], p1 = p[1], p2 = p[2];
-    const double m = k->lm[b], *lh = k->lh[b];
-    /* the inertia (above): a = R h, g = a + (m / 2) p, h' = a + m p, and Ib' with
-     * R Ib R^T = ra 1 + sum_t rb[t] (R ru[t]) (R ru[t])^T (Ib's axes, uvms_plant_consts: equal to
-     * R Ib R^T up to rounding, for 9 + 9 products per term instead of R Ib's 27 and 18 more; one
-     * term for the presets' links, symmetric about an axis), its diagonal's d = 2 g.p + ra */
-    const double a0 = R00 * lh[0] + R01 * lh[1] + R02 * lh[2];
-    const double a1 = R10 * lh[0] + R11 * lh[1] + R12 * lh[2];
-    const double a2 = R20 * lh[0] + R21 * lh[1] + R22 * lh[2];
-    const double *u1 = k->ru[b][0], b1 = k->rb[b][0];
-    const double w0 = R00 * u1[0] + R01 * u1[1] + R02 * u1[2];
-    const double w1 = R10 * u1[0] + R11 * u1[1] + R12 * u1[2];
-    const double w2 = R20 * u1[0] + R21 * u1[1] + R22 * u1[2];
-    const double v0 = b1 * w0, v1 = b1 * w1, v2 = b1 * w2;
-    double c0 = v0 * w0, c1 = v0 * w1, c2 = v0 * w2, c3 = v1 * w1, c4 = v1 * w2, c5 = v2 * w2;
-    if (k->rn[b] > 1) {
-        const double *u2 = k->ru[b][1], b2 = k->rb[b][1];
-        const double t0 = R00 * u2[0] + R01 * u2[1] + R02 * u2[2];
-        const double t1 = R10 * u2[0] + R11 * u2[1] + R12 * u2[2];
-        const double t2 = R20 * u2[0] + R21 * u2[1] + R22 * u2[2];
-        const double s0 = b2 * t0, s1 = b2 * t1, s2 = b2 * t2;
-        c0 = c0 + s0 * t0; c1 = c1 + s0 * t1; c2 = c2 + s0 * t2;
-        c3 = c3 + s1 * t1; c4 = c4 + s1 * t2; c5 = c5 + s2 * t2;
-    }
-    const double hm = 0.5 * m;
-    const double g0 = a0 + p0 * hm, g1 = a1 + p1 * hm, g2 = a2 + p2 * hm;
-    const double h0 = a0 + p0 * m, h1 = a1 + p1 * m, h2 = a2 + p2 * m;
-    const double d = 2.0 * (g0 * p0 + g1 * p1 + g2 * p2) + k->ra[b];
-    const double J0 = (c0 - (p0 * g0 + g0 * p0)) + d;
-    const double J1 = c1 - (p0 * g1 + g0 * p1);
-    const double J2 = c2 - (p0 * g2 + g0 * p2);
-    const double J3 = (c3 - (p1 * g1 + g1 * p1)) + d;
-    const double J4 = c4 - (p1 * g2 + g1 * p2);
-    const double J5 = (c5 - (p2 * g2 + g2 * p2)) + d;
-    o->m = m;
-    o->h[0] = h0; o->h[1] = h1; o->h[2] = h2;
-    o->I[0] = J0; o->I[1] = J1; o->I[2] = J2; o->I[3] = J3; o->I[4] = J4; o->I[5] = J5;
-    /* yz[j] = {y[j], z[j]}: y = I A, z = I V (vrbi_vec's sums), the two side by side (the same
-     * operations on both: the compiler can take each pair as one two-wide operation) */
-    double yz[6][2];
-    for (int l = 0; l < 2; l++) {
-        yz[0][l] = m * AV[0][l] - (h1 * AV[5][l] - h2 * AV[4][l]);
-        yz[1][l] = m * AV[1][l] - (h2 * AV[3][l] - h0 * AV[5][l]);
-        yz[2][l] = m * AV[2][l] - (h0 * AV[4][l] - h1 * AV[3][l]);
-        yz[3][l] = (h1 * AV[2][l] - h2 * AV[1][l]) + (J0 * AV[3][l] + J1 * AV[4][l] + J2 * AV[5][l]);
-        yz[4][l] = (h2 * AV[0][l] - h0 * AV[2][l]) + (J1 * AV[3][l] + J3 * AV[4][l] + J4 * AV[5][l]);
-        yz[5][l] = (h0 * AV[1][l] - h1 * AV[0][l]) + (J2 * AV[3][l] + J4 * AV[4][l] + J5 * AV[5][l]);
-    }
-    const double V0 = AV[0][1], V1 = AV[1][1], V2 = AV[2][1], V3 = AV[3][1], V4 = AV[4][1], V5 = AV[5][1];
-    const double y0 = yz[0][0], y1 = yz[1][0], y2 = yz[2][0], y3 = yz[3][0], y4 = yz[4][0], y5 = yz[5][0];
-    const double z0 = yz[0][1], z1 = yz[1][1], z2 = yz[2][1], z3 = yz[3][1], z4 = yz[4][1], z5 = yz[5][1];
-    /* f = y + V x* z = y + [w x z_l; w x z_a + v x z_l] (uvms_cross_force) */
-    double f0 = y0 + (V4 * z2 - V5 * z1);
-    double f1 = y1 + (V5 * z0 - V3 * z2);
-    double f2 = y2 + (V3 * z1 - V4 * z0);
-    double f3 = y3 + ((V4 * z5 - V5 * z4) + (V1 * z2 - V2 * z1));
-    double f4 = y4 + ((V5 * z3 - V3 * z5) + (V2 * z0 - V0 * z2));
-    double f5 = y5 + ((V3 * z4 - V4 * z3) + (V0 * z1 - V1 * z0));
-    if (hydro) {
-        const double kf = k->kf[b], *rh = k->rh[b], d0 = down[0], d1 = down[1], d2 = down[2];
-        const double r0 = (R00 * rh[0] + R01 * rh[1] + R02 * rh[2]) + p0 * kf;
-        const double r1 = (R10 * rh[0] + R11 * rh[1] + R12 * rh[2]) + p1 * kf;
-        const double r2 = (R20 * rh[0] + R21 * rh[1] + R22 * rh[2]) + p2 * kf;
-        f0 = f0 - d0 * kf;
-        f1 = f1 - d1 * kf;
-        f2 = f2 - d2 * kf;
-        f3 = f3 - (r1 * d2 - r2 * d1);
-        f4 = f4 - (r2 * d0 - r0 * d2);
-        f5 = f5 - (r0 * d1 - r1 * d0);
-    }
-    if (damp) {
-        const double *mid = k->mid[b], *u = k->u[b];
-        const double m0 = p0 + (R00 * mid[0] + R01 * mid[1] + R02 * mid[2]);
-        const double m1 = p1 + (R10 * mid[0] + R11 * mid[1] + R12 * mid[2]);
-        const double m2 = p2 + (R20 * mid[0] + R21 * mid[1] + R22 * mid[2]);
-        const double u0 = R00 * u[0] + R01 * u[1] + R02 * u[2];
-        const double u1 = R10 * u[0] + R11 * u[1] + R12 * u[2];
-        const double u2 = R20 * u[0] + R21 * u[1] + R22 * u[2];
-        /* v_point = V_l + w x mid0 - nu_c (relative to the water); v_perp = v_point - (v_point . u) u */
-        double v0 = V0 + (V4 * m2 - V5 * m1) - nu_c[0];
-        double v1 = V1 + (V5 * m0 - V3 * m2) - nu_c[1];
-        double v2 = V2 + (V3 * m1 - V4 * m0) - nu_c[2];
-        const double vu = -(v0 * u0 + v1 * u1 + v2 * u2);
-        v0 = v0 + u0 * vu;
-        v1 = v1 + u1 * vu;
-        v2 = v2 + u2 * vu;
-        const double s = k->kd[b] * sqrt(v0 * v0 + v1 * v1 + v2 * v2);
-        const double F0 = v0 * s, F1 = v1 * s, F2 = v2 * s;
-        f0 = f0 - F0;
-        f1 = f1 - F1;
-        f2 = f2 - F2;
-        f3 = f3 - (m1 * F2 - m2 * F1);
-        f4 = f4 - (m2 * F0 - m0 * F2);
-        f5 = f5 - (m0 * F1 - m1 * F0);
-    }
-    f[0] = f0; f[1] = f1; f[2] = f2; f[3] = f3; f[4] = f4; f[5] = f5;
-}
-
-/* link_wrench for the two links b = 2j + 1, 2j + 2 (k = their constants side by side,
- * uvms_link_pair) at once: every quantity x of link_wrench as x[l], l = 0, 1 the two links, with the
- * same operations on both (the compiler can take each pair as one two-wide operation), each value
- * the one of link_wrench (the second axis term, when only one of the two has it, adds the other's
- * rb = 0 products: exact zeros). R[r][c][l], p[r][l], A[r][l], V[r][l]: the links' joint frames,
- * bias accelerations and velocities. */
+/* Links b = 2j + 1, 2j + 2 (k = their constants side by side, uvms_link_pair; an odd chain's last
+ * link pairs with a zero link) at once, each quantity x as x[l], l = 0, 1 the two links, with the
+ * same operations on both (the compiler can take each pair as one two-wide operation): each link's
+ * inertia I_b at the vehicle origin (into o[l], as above) and its wrench
+ * f_b = I_b A + V x* (I_b V) - f_ext_b (into f[l]), for the link's joint frame at (R, p) in the
+ * vehicle frame, its velocity V and bias acceleration A (R[r][c][l], p[r][l], A[r][l], V[r][l]);
+ * with hydro the weight and buoyancy, - [kf down; (R rh + kf p) x down] (the body-frame wrench
+ * moved to the vehicle origin), with damp PlantModel._link_drag, F on v_perp at the midpoint
+ * mid0 = p + R mid (u0 = R u), - [F; mid0 x F]. The inertia's R Ib R^T is
+ * ra 1 + sum_t rb[t] (R ru[t]) (R ru[t])^T (Ib's axes, uvms_plant_consts: equal to R Ib R^T up to
+ * rounding, for 9 + 9 products per term instead of R Ib's 27 and 18 more; one term for the presets'
+ * links, symmetric about an axis; the second term, when only one of the two has it, adds the
+ * other's rb = 0 products: exact zeros); past it every sum is the one of the separate helpers
+ * (vrbi_vec, uvms_cross_force, uvms_mat3_vec, uvms_cross), in their order. One function, so that
+ * R, p and the inertias' values are loaded once for all the products. */
 static inline void link_wrench2(const uvms_link_pair *restrict k, int rn2, const double (*restrict R)[3][2],
                                 const double (*restrict p)[2], const double (*restrict A)[2],
                                 const double (*restrict V)[2], int hydro, int damp, const double *restrict down,
@@ -531,12 +425,12 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
     /* forward along the chain: link b = i + 1's joint frame at (R, p) in the vehicle frame (its z
      * axis is the joint's: z = R e_z), its velocity V and bias acceleration A (AV[j] = {A[j], V[j]},
      * as they run down the chain), kept two links side by side for link_wrench2: link i + 1 at
-     * [i / 2][..][i % 2] (a last link without a partner goes through link_wrench) */
+     * [i / 2][..][i % 2] (a last link without a partner pairs with zeros) */
     double Rp[(UVMS_MAX_JOINTS + 1) / 2][3][3][2], pp[(UVMS_MAX_JOINTS + 1) / 2][3][2];
     double Ap[(UVMS_MAX_JOINTS + 1) / 2][6][2], Vp[(UVMS_MAX_JOINTS + 1) / 2][6][2];
     double AV[6][2] = {{0.0, nu[0]}, {0.0, nu[1]}, {0.0, nu[2]}, {0.0, nu[3]}, {0.0, nu[4]}, {0.0, nu[5]}};
     for (int i = 0; i < m; i++) {
-        const int b = i + 1, j = i / 2, l = i % 2;
+        const int j = i / 2, l = i % 2;
         double (*R)[3][2] = Rp[j], (*pl)[2] = pp[j], *Si = S[i];
         const double c = cq[i], sn = sq[i];
         double G[3][3];
@@ -582,14 +476,16 @@ static void body_pass(const uvms_params *p, const uvms_chain *ch, const uvms_pla
             Ap[j][r][l] = AV[r][0];
             Vp[j][r][l] = AV[r][1];
         }
-        if (l == 0 && i + 1 == m) { /* f_b = I_b A + V x* (I_b V) - f_ext_b (link_wrench, with I_b) */
-            double Rw[3][3], pw[3] = {p0, p1, p2};
-            for (int r = 0; r < 3; r++)
-                for (int cc = 0; cc < 3; cc++) Rw[r][cc] = R[r][cc][0];
-            link_wrench(k, b, UVMS_C3(Rw), pw, UVMS_C2(AV), hydro, damp, down, nu_c, &I[b], f[b]);
-        }
     }
-    for (int j = 0; 2 * j + 2 <= m; j++) /* the pairs' f_b and I_b */
+    if (m % 2) { /* the last pair's zero link (its f and I land in f[m + 1], I[m + 1], unused) */
+        const int j = m / 2;
+        for (int r = 0; r < 3; r++) {
+            for (int cc = 0; cc < 3; cc++) Rp[j][r][cc][1] = 0.0;
+            pp[j][r][1] = 0.0;
+        }
+        for (int r = 0; r < 6; r++) Ap[j][r][1] = Vp[j][r][1] = 0.0;
+    }
+    for (int j = 0; 2 * j + 1 <= m; j++) /* f_b = I_b A + V x* (I_b V) - f_ext_b and I_b, by pairs */
         link_wrench2(&k->lp[j], k->rn2[j], UVMS_CC(Rp[j]), UVMS_C2(pp[j]), UVMS_C2(Ap[j]), UVMS_C2(Vp[j]), hydro,
                      damp, down, nu_c, &I[2 * j + 1], f + 2 * j + 1);
     /* backward: Ft = sum_(k >= b) f_k, tau; Ic = sum_(k >= b) I_k, the mass matrix's columns */
