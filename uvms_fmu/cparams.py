@@ -107,7 +107,7 @@ class uvms_plant_consts(C.Structure):
                 ("rh", _a(_D, MAX_JOINTS + 1, 3)), ("slope", _a(_D, MAX_CURVE)),
                 ("ra", _a(_D, MAX_JOINTS + 1)), ("rb", _a(_D, MAX_JOINTS + 1, 2)),
                 ("ru", _a(_D, MAX_JOINTS + 1, 2, 3)), ("lp", _a(uvms_link_pair, MAX_JOINTS // 2)),
-                ("rn", _a(_I, MAX_JOINTS + 1)), ("rn2", _a(_I, MAX_JOINTS // 2))]
+                ("rn", _a(_I, MAX_JOINTS + 1)), ("rn2", _a(_I, MAX_JOINTS // 2)), ("ee_e", _a(_D, 3))]
 
 
 class uvms_plant_model(C.Structure):

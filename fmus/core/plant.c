@@ -150,6 +150,10 @@ void uvms_plant_consts_build(const uvms_params *p, const uvms_chain *ch, uvms_pl
         uvms_mat3_tvec(P[b], rh, k->rh[b]);
     }
     uvms_curve_slopes(p, k->slope);
+    if (m > 0)
+        uvms_mat3_tvec(P[m], ch->ee_p, k->ee_e);
+    else
+        memcpy(k->ee_e, ch->ee_p, sizeof k->ee_e);
     memset(k->lp, 0, sizeof k->lp);
     memset(k->rn2, 0, sizeof k->rn2);
     for (int j = 0; 2 * j + 1 <= m; j++) { /* the pairs of links, side by side (link m + 1: zeros) */
@@ -1070,24 +1074,16 @@ int uvms_plant_step(const uvms_plant_model *pm, uvms_plant_state *x, double dt, 
 static void ee_position(const uvms_plant_model *pm, const double *xi, const double (*R_nb)[3], const double *cq,
                         const double *sq, double p[3])
 {
-    const uvms_chain *ch = &pm->chain;
     const uvms_plant_consts *k = &pm->k;
-    const int m = ch->m;
     double v[3], w[3];
-    if (m == 0) {
-        memcpy(v, ch->ee_p, sizeof v);
-    } else {
-        uvms_mat3 P;
-        joint_frame(ch->axis[m - 1], P);
-        uvms_mat3_tvec(P, ch->ee_p, v);
-        for (int i = m - 1; i >= 0; i--) { /* v = pd + Fd (Rz(q) v) */
-            double c = cq[i], s = sq[i];
-            w[0] = c * v[0] - s * v[1];
-            w[1] = s * v[0] + c * v[1];
-            w[2] = v[2];
-            uvms_mat3_vec(k->Fd[i], w, v);
-            uvms_add3(k->pd[i], v, v);
-        }
+    memcpy(v, k->ee_e, sizeof v); /* e = P_m^T ee_p, from init */
+    for (int i = pm->chain.m - 1; i >= 0; i--) { /* v = pd + Fd (Rz(q) v) */
+        double c = cq[i], s = sq[i];
+        w[0] = c * v[0] - s * v[1];
+        w[1] = s * v[0] + c * v[1];
+        w[2] = v[2];
+        uvms_mat3_vec(k->Fd[i], w, v);
+        uvms_add3(k->pd[i], v, v);
     }
     uvms_mat3_vec(R_nb, v, w);
     for (int c = 0; c < 3; c++) p[c] = xi[c] + w[c];

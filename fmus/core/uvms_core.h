@@ -176,6 +176,7 @@ typedef struct {
     uvms_link_pair lp[UVMS_MAX_JOINTS / 2]; /* links 2j + 1, 2j + 2 (j < m / 2) side by side */
     int rn[UVMS_MAX_JOINTS + 1];
     int rn2[UVMS_MAX_JOINTS / 2]; /* max(rn) of the pair lp[j] */
+    double ee_e[3]; /* the tool point in the last joint's frame, P_m^T ee_p (uvms_plant_ee_position_ned) */
 } uvms_plant_consts;
 
 typedef struct {
