@@ -228,9 +228,9 @@ static FmuStatus check_finite(FmuInstance *inst, FmuCausality causality, const c
 {
     const unsigned *vrs = causality == FMU_INPUT ? fmu_real_inputs : fmu_real_outputs;
     const size_t *off = causality == FMU_INPUT ? fmu_real_inputs_offset : fmu_real_outputs_offset;
-    unsigned n = causality == FMU_INPUT ? fmu_real_inputs_count : fmu_real_outputs_count;
+    const unsigned n = causality == FMU_INPUT ? N_REAL_INPUTS : N_REAL_OUTPUTS; /* (= fmu_real_*_count) */
     const char *base = (const char *)&inst->s.d;
-    if (offsets_probe(base, off, causality == FMU_INPUT ? N_REAL_INPUTS : N_REAL_OUTPUTS) == 0.0)
+    if (offsets_probe(base, off, n) == 0.0)
         return FMU_OK;
     for (unsigned i = 0; i < n; i++) {
         double x = *(const double *)(base + off[i]);
