@@ -74,60 +74,74 @@ def lumped_disturbance_series(nominal_params, plant_models, t, dt, xi, xidot, ze
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
     from .controllers import Allocator
-    from .kinematics import J_k, J_k_dot
+    from .kinematics import J_k_dot
     from .nominal import NominalModel, lumped_disturbance
 
     n_log, n = xi.shape
     m = n - 6
     effort = plant_models[0][1].effort
     B_nom = Allocator(nominal_params.vehicle).B
-    out = np.full((n_log, n), np.nan)
     if backend == "c":
-        lib = core_library()
-        msg = C.create_string_buffer(256)
-        nm = cp.uvms_nominal()
-        if lib.uvms_nominal_init(C.byref(cp.params_from_uvms(nominal_params)), C.byref(nm), msg, len(msg)):
-            raise CoreUnavailable(f"uvms_nominal_init: {msg.value.decode()}")
-        chains = []
-        for _, model in plant_models:
-            ch = cp.uvms_chain()
-            lib.uvms_chain_build(C.byref(cp.params_from_uvms(model.params)), C.byref(ch))
-            chains.append(ch)
-        task = cp.uvms_task()
-        tM, tf, tJ, tJi = (cp.view(task.M)[:n, :n], cp.view(task.f)[:n], cp.view(task.J)[:n, :n],
-                           cp.view(task.J_inv)[:n, :n])
-        M = np.zeros(n * n)
-        x_c, xd_c = np.zeros(n), np.zeros(n)
+        task_of, mass_of = _c_models(nominal_params, plant_models, n)
     else:
         nominal = NominalModel(nominal_params)
+        task_of = nominal.task
+        mass_of = lambda k, q: plant_models[k][1].mass_matrix(q)  # noqa: E731
+    out = np.full((n_log, n), np.nan)
     for i in range(n_log):
         k = next(j for j in range(len(plant_models) - 1, -1, -1) if plant_models[j][0] <= t[i] - dt + 1e-12)
         dtau = np.concatenate((np.zeros(6), np.clip(tau_q[i], -effort, effort)
                                - np.clip(tau_q_prev[i], -effort, effort)))
         tau_b = np.concatenate((B_nom @ thrust[i], tau_q[i]))
-        if backend == "numpy":
-            model = plant_models[k][1]
-            zd = zetadot[i] + (np.linalg.solve(model.mass_matrix(xi[i, 6:]), dtau) if dtau.any() else 0.0)
-            xiddot = J_k(xi[i, 0:6], m) @ zd + J_k_dot(xi[i, 0:6], zeta[i], m) @ zeta[i]
-            tm = nominal.task(xi[i], xidot[i])
-            out[i] = lumped_disturbance(tm, xiddot, tm.J_inv.T @ tau_b)
-            continue
-        x_c[:] = xi[i]
-        xd_c[:] = xidot[i]
-        rc = lib.uvms_nominal_task(C.byref(nm), cp.dptr(x_c), cp.dptr(xd_c), C.byref(task), msg, len(msg))
-        if rc != cp.OK:  # the numpy model's StateError, at the same states (pitch +-89 deg)
-            raise StateError(f"d_true at t = {t[i]:g} s: {msg.value.decode()}")
-        zd = zetadot[i]
-        if dtau.any():
-            model = plant_models[k][1]
-            lib.uvms_crba(C.byref(chains[k]), cp.dptr(x_c[6:].copy()), cp.dptr(M))
-            Mp = M.reshape(n, n).copy()
-            Mp[0:6, 0:6] += model.M_A
-            Mp[6:, 6:] += np.diag(model.chain.armature)
-            zd = zd + np.linalg.solve(Mp, dtau)
-        xiddot = tJ @ zd + J_k_dot(xi[i, 0:6], zeta[i], m) @ zeta[i]
-        out[i] = tM @ xiddot + tf - tJi.T @ tau_b
+        try:
+            tm = task_of(xi[i], xidot[i])
+        except StateError as exc:  # (pitch +-89 deg: J_k singular)
+            raise StateError(f"d_true at t = {t[i]:g} s: {exc}") from None
+        zd = zetadot[i] + (np.linalg.solve(mass_of(k, xi[i, 6:]), dtau) if dtau.any() else 0.0)
+        xiddot = tm.J @ zd + J_k_dot(xi[i, 0:6], zeta[i], m) @ zeta[i]
+        out[i] = lumped_disturbance(tm, xiddot, tm.J_inv.T @ tau_b)
     return out
+
+
+def _c_models(nominal_params, plant_models, n):
+    """(task_of(xi, xidot) -> TaskModel, mass_of(k, q) -> M of plant_models[k]) from the C core: the
+    nominal model's uvms_nominal_task and the plant's uvms_crba (+ M_A, + the armatures, as
+    PlantModel.mass_matrix). The TaskModel's arrays are views of one C struct: valid until the next
+    call."""
+    from .nominal import TaskModel
+
+    lib = core_library()
+    msg = C.create_string_buffer(256)
+    nm = cp.uvms_nominal()
+    if lib.uvms_nominal_init(C.byref(cp.params_from_uvms(nominal_params)), C.byref(nm), msg, len(msg)):
+        raise CoreUnavailable(f"uvms_nominal_init: {msg.value.decode()}")
+    chains = []
+    for _, model in plant_models:
+        ch = cp.uvms_chain()
+        lib.uvms_chain_build(C.byref(cp.params_from_uvms(model.params)), C.byref(ch))
+        chains.append(ch)
+    task = cp.uvms_task()
+    tm = TaskModel(cp.view(task.M)[:n, :n], cp.view(task.f)[:n], cp.view(task.J)[:n, :n],
+                   cp.view(task.J_inv)[:n, :n], cp.view(task.G)[:n])
+    x_c, xd_c, q_c, M = np.zeros(n), np.zeros(n), np.zeros(n - 6), np.zeros(n * n)
+
+    def task_of(xi, xidot):
+        x_c[:] = xi
+        xd_c[:] = xidot
+        if lib.uvms_nominal_task(C.byref(nm), cp.dptr(x_c), cp.dptr(xd_c), C.byref(task), msg, len(msg)) != cp.OK:
+            raise StateError(msg.value.decode())  # as the numpy model, at the same states
+        return tm
+
+    def mass_of(k, q):
+        q_c[:] = q
+        lib.uvms_crba(C.byref(chains[k]), cp.dptr(q_c), cp.dptr(M))
+        model = plant_models[k][1]
+        Mp = M.reshape(n, n).copy()
+        Mp[0:6, 0:6] += model.M_A
+        Mp[6:, 6:] += np.diag(model.chain.armature)
+        return Mp
+
+    return task_of, mass_of
 
 
 def available() -> str:
