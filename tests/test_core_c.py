@@ -26,7 +26,6 @@ from uvms_fmu.preset import load_uvms
 from uvms_fmu.rigidbody import build_chain, crba, end_effector_pose, rnea
 
 
-
 def with_general_link_inertias(params, seed: int = 5):
     """params with every link's rotational inertia replaced by a random positive definite one with
     three distinct principal moments about arbitrary axes (the preset links are axially symmetric,
@@ -45,7 +44,7 @@ def with_general_link_inertias(params, seed: int = 5):
 
 def with_first_joints(params, k: int):
     """params with the arm cut to its first k joints (an odd k: the plant evaluates links in pairs,
-    plant.c link_wrench2, and the last one of an odd chain alone)."""
+    plant.c link_wrench2, and pairs the last one of an odd chain with a zero link)."""
     arm = params.arm
     return replace(params, arm=replace(arm, joints=type(arm.joints)(arm.joints[:k]), home=arm.home[:k],
                                        wrist_twist=min(arm.wrist_twist, k - 1)))
@@ -57,7 +56,6 @@ PRESETS = {"alpha5": load_uvms(), "bravo7_like": load_uvms(arm="bravo7_like"),
 N_STATES = 20
 REL = 1e-9
 ABS_RB = 1e-12
-_DP = C.POINTER(C.c_double)
 MAX_ERR: dict[str, float] = {}
 
 
@@ -394,7 +392,6 @@ def test_plant_ee_position_ned_matches_numpy_and_the_chain_path(lib, arm):
     from uvms_fmu.planner import ee_position_ned
 
     fn = lib.uvms_plant_ee_position_ned
-    fn.restype, fn.argtypes = C.c_int, [C.POINTER(cp.uvms_plant_model), _DP, _DP]
     rng = np.random.default_rng(25)
     for params in (PRESETS[arm], PRESETS[arm].with_payload(0.7)):
         pm, ch, ref = plant_model_c(lib, params), chain_c(lib, params), build_chain(params)

@@ -381,6 +381,7 @@ _PROTOTYPES = {
     "uvms_plant_dynamics": (_I, [_P(uvms_plant_model), _P(uvms_plant_state), _DP, _DP, _DP, _DP] + _MSG),
     "uvms_plant_step": (_I, [_P(uvms_plant_model), _P(uvms_plant_state), _D, _DP, _DP, _DP] + _MSG),
     "uvms_plant_trim": (_I, [_P(uvms_plant_model), _DP, _DP, _DP, _DP] + _MSG),
+    "uvms_plant_ee_position_ned": (_I, [_P(uvms_plant_model), _DP, _DP]),
     "uvms_nominal_init": (_I, [_P(uvms_params), _P(uvms_nominal)] + _MSG),
     "uvms_nominal_task": (_I, [_P(uvms_nominal), _DP, _DP, _P(uvms_task)] + _MSG),
     "uvms_gains_default": (None, [_I, _P(uvms_gains)]),
