@@ -120,9 +120,12 @@ def test_run_freezes_what_exists_out_of_the_garbage_collector(tmp_path, fmu):
     import gc
 
     gc.unfreeze()
-    with _configured(tmp_path, fmu) as gw:
-        probe = [gw]  # alive before the loop
-        assert gc.get_freeze_count() == 0 and any(o is probe for o in gc.get_objects())
-        gw.run(cycles=2)
-        assert gc.get_freeze_count() > 1000
-        assert not any(o is probe for o in gc.get_objects())  # frozen: no collection scans it
+    try:
+        with _configured(tmp_path, fmu) as gw:
+            probe = [gw]  # alive before the loop
+            assert gc.get_freeze_count() == 0 and any(o is probe for o in gc.get_objects())
+            gw.run(cycles=2)
+            assert gc.get_freeze_count() > 1000
+            assert not any(o is probe for o in gc.get_objects())  # frozen: no collection scans it
+    finally:
+        gc.unfreeze()  # the rest of the test session collects as usual
